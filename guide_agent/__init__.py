@@ -1,0 +1,1 @@
+"""The guide agent: a py-trees supervisor of the whole guiding task, talking over Zenoh."""

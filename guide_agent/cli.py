@@ -1,0 +1,98 @@
+"""``guide-agent``: the supervisor, its simulated world and dialogue, and the end-to-end demo.
+
+Each subcommand lives in its own module and exposes ``add_arguments(parser)`` and
+``run(args) -> int``; this file only wires them. Bad input exits 2 with one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+from guide_agent.transport import DEFAULT_LISTEN, ZenohOptions
+
+#: subcommand -> (module, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("guide_agent.agent", "the supervisor process: the behaviour tree, talking over Zenoh"),
+    "sim": ("guide_agent.sim", "simulated perception, navigation and gestures"),
+    "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
+    "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
+}
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_listen: str | None) -> None:
+    """The options every Zenoh command shares (INTERFACES.md)."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default {default_listen or 'none'})",
+    )
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint of a peer or router to connect to (repeatable)")
+    g.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
+                   help="a json5 Zenoh configuration (endpoint options still apply on top)")
+    parser.set_defaults(_default_listen=default_listen)
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    listen = args.listen if args.listen is not None else (
+        [args._default_listen] if args._default_listen else []
+    )
+    return ZenohOptions(listen=tuple(listen), connect=tuple(args.connect),
+                        config_file=args.zenoh_config)
+
+
+def _schema(_: argparse.Namespace) -> int:
+    from guide_agent import messages
+
+    models = [
+        messages.GuidanceRequest, messages.Utterance, messages.VisitorAnswer, messages.HumanState,
+        messages.TaskStatus, messages.TaskResult, messages.NavGoal, messages.NavCancel,
+        messages.NavState, messages.PointGesture, messages.GestureState,
+        messages.PlanRequest, messages.PlanResult,
+    ]
+    print(json.dumps({m.__name__: m.model_json_schema() for m in models}, indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="guide-agent", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module = importlib.import_module(module_name)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    p = sub.add_parser("schema", help="print the JSON Schemas of the Zenoh messages")
+    p.set_defaults(_run=_schema)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2) if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname).1s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        return int(args._run(args))
+    except KeyboardInterrupt:
+        return 130
+    except (ValueError, OSError) as exc:  # bad input: one line, exit 2, never a traceback
+        print(f"guide-agent {args.command}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""Zenoh message models: defined once here, used by the agent, the sim, the dialogue and tests.
+
+INTERFACES.md fixes the dialogue, perception, task and planner messages; the navigation and
+gesture messages below are this project's additions under ``guide/{r}/``. Every payload is JSON
+of one of these models. Numbers must be finite; unknown fields are ignored on input (so newer
+peers can add fields) but never produced.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from svp.models import PlanRequest, PlanResult, Pose2
+
+Id = str  # documented alias: request, visitor and goal ids are non-empty strings
+
+
+class Message(BaseModel):
+    model_config = ConfigDict(allow_inf_nan=False, frozen=True)
+
+    def to_bytes(self) -> bytes:
+        return self.model_dump_json().encode()
+
+
+_ID = Field(min_length=1, max_length=128)
+
+# --- dialogue ------------------------------------------------------------------------------
+
+UtteranceAct = Literal[
+    "acknowledge", "ask_to_follow", "point", "check_seen", "route", "farewell", "apologize"
+]
+AnswerAct = Literal["yes", "no", "seen", "not_seen"]
+
+
+class GuidanceRequest(Message):
+    """dialogue -> agent: a visitor asks the way to a scenario destination."""
+
+    request_id: str = _ID
+    visitor_id: str = _ID
+    destination: str = Field(min_length=1, max_length=200)
+
+
+class Utterance(Message):
+    """agent -> dialogue: what the robot says. ``target`` is where the visitor is asked to go
+    (``ask_to_follow`` only), so a simulated visitor knows where to stop."""
+
+    request_id: str = _ID
+    act: UtteranceAct
+    text: str = Field(max_length=2000)
+    landmark: str | None = None
+    target: Pose2 | None = None
+
+
+class VisitorAnswer(Message):
+    """dialogue -> agent: the visitor's answer to the last question."""
+
+    request_id: str = _ID
+    act: AnswerAct
+
+
+# --- perception ----------------------------------------------------------------------------
+
+
+class HumanState(Message):
+    """perception -> agent: where a visitor is and what they are like."""
+
+    visitor_id: str = _ID
+    x: float
+    y: float
+    yaw: float = 0.0
+    eye_height_m: float | None = Field(None, gt=0.3, lt=2.5)
+    speed_mps: float | None = Field(None, ge=0.0, le=5.0)
+    stamp: float | None = None  # seconds, sender's clock (time.time())
+
+
+# --- task ----------------------------------------------------------------------------------
+
+Phase = Literal[
+    "idle",
+    "received",
+    "planning",
+    "guiding",
+    "pointing",
+    "checking",
+    "route",
+    "farewell",
+    "returning",
+    "done",
+]
+Outcome = Literal["succeeded", "failed", "rejected"]
+
+
+class TaskStatus(Message):
+    """agent -> anyone: published at each phase change."""
+
+    request_id: str | None = None
+    phase: Phase
+    detail: str = ""
+    tree: str | None = None  # unicode snapshot of the behaviour tree at this phase change
+
+
+class TaskResult(Message):
+    """agent -> anyone: exactly one per GuidanceRequest."""
+
+    request_id: str = _ID
+    outcome: Outcome
+    reason: str | None = None
+    landmark: str | None = None
+    guide: Pose2 | None = None
+    visitor: Pose2 | None = None
+
+
+# --- navigation and gestures (this project's keys) -----------------------------------------
+
+
+class NavGoal(Message):
+    """agent -> navigation: drive the robot to a pose. A new goal replaces the current one."""
+
+    goal_id: str = _ID
+    x: float
+    y: float
+    yaw: float = 0.0
+
+
+class NavCancel(Message):
+    """agent -> navigation: stop the robot where it is (the goal is then ``canceled``)."""
+
+    goal_id: str = _ID
+
+
+NavStatusLiteral = Literal["active", "succeeded", "aborted", "canceled"]
+
+
+class NavState(Message):
+    """navigation -> agent: the robot's pose and the state of its last goal, published often."""
+
+    x: float
+    y: float
+    yaw: float = 0.0
+    goal_id: str | None = None
+    status: NavStatusLiteral | None = None
+    detail: str = ""
+    stamp: float | None = None
+
+
+class PointGesture(Message):
+    """agent -> gestures: point the arm at a 3D target and hold it."""
+
+    gesture_id: str = _ID
+    landmark: str
+    x: float
+    y: float
+    z: float
+    hold_s: float = Field(2.5, ge=0.0, le=60.0)
+
+
+GestureStatusLiteral = Literal["active", "succeeded", "aborted"]
+
+
+class GestureState(Message):
+    """gestures -> agent: progress of a gesture."""
+
+    gesture_id: str = _ID
+    status: GestureStatusLiteral
+    detail: str = ""
+
+
+__all__ = [
+    "AnswerAct",
+    "GestureState",
+    "GuidanceRequest",
+    "HumanState",
+    "Message",
+    "NavCancel",
+    "NavGoal",
+    "NavState",
+    "Outcome",
+    "Phase",
+    "PlanRequest",
+    "PlanResult",
+    "PointGesture",
+    "TaskResult",
+    "TaskStatus",
+    "Utterance",
+    "UtteranceAct",
+    "VisitorAnswer",
+]

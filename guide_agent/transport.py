@@ -1,0 +1,73 @@
+"""Opening Zenoh sessions the same way in every process, and decoding payloads safely."""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TypeVar
+
+import zenoh
+from pydantic import BaseModel, ValidationError
+
+log = logging.getLogger(__name__)
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+M = TypeVar("M", bound=BaseModel)
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """The options shared by every Zenoh command (INTERFACES.md)."""
+
+    listen: Sequence[str] = (DEFAULT_LISTEN,)
+    connect: Sequence[str] = ()
+    config_file: Path | None = None
+    mode: str = "peer"
+    extra: dict[str, object] = field(default_factory=dict)  # json5 path -> value overrides
+
+
+def make_config(options: ZenohOptions) -> zenoh.Config:
+    """Peer mode, explicit endpoints, multicast scouting off, unless a config file says otherwise.
+
+    Explicit endpoints matter: default endpoints bind every interface and multicast scouting
+    does not find peers on loopback here (FACTS.md).
+    """
+    if options.config_file is not None:
+        try:
+            conf = zenoh.Config.from_file(str(options.config_file))
+        except Exception as exc:
+            raise ValueError(f"cannot read Zenoh config {options.config_file}: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(options.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/delay", "0")
+    if options.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+    if options.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+    for path, value in options.extra.items():
+        conf.insert_json5(path, json.dumps(value))
+    return conf
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    """Open a session; the caller must ``close()`` it (a callback holder hangs at exit otherwise)."""
+    return zenoh.open(make_config(options))
+
+
+def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
+    """Parse one payload; on bad input log one line naming the key and the problem, return None."""
+    try:
+        return model.model_validate_json(payload)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "payload"
+        log.warning("dropped malformed %s on %s: %s: %s", model.__name__, key, loc, first["msg"])
+    except (ValueError, UnicodeDecodeError) as exc:
+        log.warning("dropped malformed %s on %s: %s", model.__name__, key, str(exc).splitlines()[0])
+    return None

@@ -1,0 +1,1 @@
+"""Built-in scenarios (one folder each: scenario.toml + mesh), resolved by svp.scenario."""
