@@ -125,10 +125,23 @@ class PlannerParams(_Strict):
         le=5.0,
         description="Grid resolution; None uses the scenario's [grid] resolution_m.",
     )
-    search: Literal["exhaustive", "propagation"] = Field(
+    search: Literal["exhaustive", "propagation", "propagation_restart"] = Field(
         "exhaustive",
         description="exhaustive: vectorised evaluation of every feasible pair (global optimum); "
-        "propagation: the paper's search from X0 (§V-D).",
+        "propagation: the paper's search from X0 (§V-D); propagation_restart: the authors' "
+        "variant that restarts the open set from each new best state.",
+    )
+    head_clearance_m: float = Field(
+        0.15,
+        ge=0.0,
+        le=1.0,
+        description="Each body is a cylinder from the floor to this much above its eyes: "
+        "neither may cut the other's line of sight to the landmark.",
+    )
+    prefer_start: bool = Field(
+        True,
+        description="When the current positions already are a valid placement, keep them "
+        "(nobody is asked to move) instead of looking for a cheaper one.",
     )
 
     @model_validator(mode="after")

@@ -1,0 +1,147 @@
+"""The cost of eq. (1), vectorised over (landmark, state) tuples.
+
+c(l, X) = ((T_Guide + T_Indic)(K_v + K_g) + T_Destination K_v + T_Return K_g
+           + K_vis V(l, X) + P_guiding + 1) x (a1 K_a1 + a2 K_a2 + a3 K_a3)
+
+Reading of the paper kept here (FACTS.md): V(l, X) = max(0, v_desired - v(l, p_v)) penalises a
+landmark the visitor sees less well than *desired* (above the constraint's threshold); K_v is
+scaled by (0.5 + urgency) wherever it weighs a duration; T_Indic is the route's duration plus
+k_complexity_s per route step; the guiding penalty is added when the visitor must walk at least
+guiding_threshold_m; every K_ai is > 0 so the angle factor never vanishes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from svp.models import GuideModel, PlannerParams, VisitorModel
+
+
+@dataclass(frozen=True, kw_only=True)
+class CostWeights:
+    """The weights and speeds of eq. (1) for one request."""
+
+    k_visitor_time: float
+    k_guide_time: float
+    k_visibility: float
+    k_complexity_s: float
+    k_a1: float
+    k_a2: float
+    k_a3: float
+    v_desired: float
+    guiding_penalty_s: float
+    guiding_threshold_m: float
+    guide_speed_mps: float
+    visitor_speed_mps: float
+
+    @classmethod
+    def from_models(
+        cls, *, params: PlannerParams, guide: GuideModel, visitor: VisitorModel
+    ) -> CostWeights:
+        return cls(
+            k_visitor_time=params.k_visitor * (0.5 + visitor.urgency),
+            k_guide_time=params.k_guide,
+            k_visibility=params.k_visibility,
+            k_complexity_s=params.k_complexity_s,
+            k_a1=params.k_a1,
+            k_a2=params.k_a2,
+            k_a3=params.k_a3,
+            v_desired=params.v_desired,
+            guiding_penalty_s=params.guiding_penalty_s,
+            guiding_threshold_m=params.guiding_threshold_m,
+            guide_speed_mps=guide.speed_mps,
+            visitor_speed_mps=visitor.speed_mps,
+        )
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """Every term of eq. (1), one entry per evaluated (landmark, state) tuple."""
+
+    cost: np.ndarray
+    t_guide_s: np.ndarray
+    t_indic_s: np.ndarray
+    t_complexity_s: np.ndarray
+    t_destination_s: np.ndarray
+    t_return_s: np.ndarray
+    visibility_deficit: np.ndarray
+    guiding_penalty_s: np.ndarray
+    angle_factor: np.ndarray
+    a1_rad: np.ndarray
+    a2_rad: np.ndarray
+    a3_rad: np.ndarray
+
+    def at(self, i: int) -> dict[str, float]:
+        """The terms of tuple i, as PlanResult.cost_terms (the total is PlanResult.cost)."""
+        return {f.name: float(getattr(self, f.name)[i]) for f in fields(self) if f.name != "cost"}
+
+
+def _angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unsigned angle between rows of u and v: atan2(|u x v|, u.v) stays exact near 0 and pi."""
+    cross = np.linalg.norm(np.cross(u, v), axis=-1)
+    dot = np.einsum("...i,...i->...", u, v)
+    return np.asarray(np.arctan2(cross, dot))
+
+
+def triangle_angles(
+    guide_eye: np.ndarray, visitor_eye: np.ndarray, landmark: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a1 at the landmark, a2 at the visitor, a3 at the guide) of the 3D triangle (Fig. 2)."""
+    g = np.asarray(guide_eye, dtype=float)
+    v = np.asarray(visitor_eye, dtype=float)
+    lm = np.asarray(landmark, dtype=float)
+    a1 = _angle_between(g - lm, v - lm)
+    a2 = _angle_between(g - v, lm - v)
+    a3 = _angle_between(v - g, lm - g)
+    return a1, a2, a3
+
+
+def eq1_cost(
+    *,
+    w: CostWeights,
+    d_guide_m: np.ndarray,
+    d_visitor_m: np.ndarray,
+    d_destination_m: np.ndarray,
+    d_return_m: np.ndarray,
+    route_duration_s: np.ndarray,
+    route_complexity: np.ndarray,
+    visitor_score: np.ndarray,
+    guide_eye: np.ndarray,
+    visitor_eye: np.ndarray,
+    landmark_center: np.ndarray,
+) -> CostTerms:
+    """Eq. (1) for each tuple. Scores are in visibility units, the visitor's already x acuity."""
+    t_guide = np.maximum(d_guide_m / w.guide_speed_mps, d_visitor_m / w.visitor_speed_mps)
+    t_indic = np.asarray(route_duration_s, dtype=float)
+    t_complexity = w.k_complexity_s * np.asarray(route_complexity, dtype=float)
+    t_dest = d_destination_m / w.visitor_speed_mps
+    t_return = d_return_m / w.guide_speed_mps
+    deficit = np.maximum(0.0, w.v_desired - visitor_score)
+    penalty = np.where(d_visitor_m >= w.guiding_threshold_m, w.guiding_penalty_s, 0.0)
+    kv, kg = w.k_visitor_time, w.k_guide_time
+    base = (
+        (t_guide + t_indic + t_complexity) * (kv + kg)
+        + t_dest * kv
+        + t_return * kg
+        + w.k_visibility * deficit
+        + penalty
+        + 1.0
+    )
+    a1, a2, a3 = triangle_angles(guide_eye, visitor_eye, landmark_center)
+    angle_factor = a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3
+    return CostTerms(
+        cost=base * angle_factor,
+        t_guide_s=t_guide,
+        t_indic_s=np.broadcast_to(t_indic, t_guide.shape),
+        t_complexity_s=np.broadcast_to(t_complexity, t_guide.shape),
+        t_destination_s=t_dest,
+        t_return_s=np.broadcast_to(t_return, t_guide.shape),
+        visibility_deficit=deficit,
+        guiding_penalty_s=penalty,
+        angle_factor=angle_factor,
+        a1_rad=a1,
+        a2_rad=a2,
+        a3_rad=a3,
+    )

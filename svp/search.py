@@ -1,0 +1,443 @@
+"""The two searches over states X = (p_g, p_v) (§V-A, §V-D), grid-agnostic.
+
+A :class:`Problem` is plain arrays (free cells, path lengths, visibility scores, landmark
+centres), so the searches are testable on hand-made grids. :func:`evaluate` checks every
+constraint and computes eq. (1) for every (state, landmark) tuple at once; the exhaustive search
+is then an argmin and the propagation a traversal over state indices.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from svp.constraints import (
+    STAGE_BODIES,
+    STAGE_ELEVATION,
+    STAGE_GUIDE_VISIBILITY,
+    STAGE_NAMES,
+    STAGE_OK,
+    STAGE_TIME,
+    STAGE_VISITOR_VISIBILITY,
+    Ring,
+    bodies_clear,
+    elevation_rad,
+    ring_for,
+    visitor_threshold,
+)
+from svp.cost import CostTerms, CostWeights, eq1_cost
+from svp.models import GuideModel, PlannerParams, VisitorModel
+
+log = logging.getLogger(__name__)
+
+SearchName = Literal["exhaustive", "propagation", "propagation_restart"]
+
+_EIGHT = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Problem:
+    """One request on one grid. Arrays are [ny, nx] indexed [iy, ix]; scores in visibility units.
+
+    Entries are the request's landmarks (one per route): entry e points at landmark
+    ``entry_landmark[e]`` (a row of the score arrays) and ends at destination
+    ``entry_destination[e]`` (a row of ``d_destination_m``).
+    """
+
+    origin_xy: tuple[float, float]
+    resolution_m: float
+    floor_z: float
+    free: np.ndarray
+    d_guide_m: np.ndarray
+    d_visitor_m: np.ndarray
+    d_destination_m: np.ndarray  # [D, ny, nx]
+    guide_score: np.ndarray  # [L, ny, nx] at the guide's eye height
+    visitor_score: np.ndarray  # [L, ny, nx] at the visitor's eye height, before acuity
+    landmark_center: np.ndarray  # [L, 3]
+    landmark_names: tuple[str, ...]
+    entry_landmark: np.ndarray  # int[E]
+    entry_destination: np.ndarray  # int[E]
+    entry_duration_s: np.ndarray  # float[E]
+    entry_complexity: np.ndarray  # float[E]
+    guide_start: tuple[int, int]
+    visitor_start: tuple[int, int]
+    guide_model: GuideModel
+    visitor_model: VisitorModel
+    params: PlannerParams
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.free.shape[0]), int(self.free.shape[1]))
+
+    def cell_xy(self, flat: np.ndarray) -> np.ndarray:
+        """Centres (x, y) of flat cell indices, [n, 2]."""
+        nx = self.shape[1]
+        iy, ix = np.divmod(np.asarray(flat, dtype=np.int64), nx)
+        return np.stack(
+            [
+                self.origin_xy[0] + ix * self.resolution_m,
+                self.origin_xy[1] + iy * self.resolution_m,
+            ],
+            axis=-1,
+        )
+
+    def eyes(self, flat: np.ndarray, eye_height_m: float) -> np.ndarray:
+        xy = self.cell_xy(flat)
+        z = np.full((len(xy), 1), self.floor_z + eye_height_m)
+        return np.concatenate([xy, z], axis=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Evaluation:
+    """Every candidate state, its best landmark and cost (inf: some constraint fails)."""
+
+    problem: Problem
+    ring: Ring
+    guide_cell: np.ndarray  # int[S], flat
+    visitor_cell: np.ndarray  # int[S], flat, -1 off the map
+    offset: np.ndarray  # int[S]
+    expandable: np.ndarray  # bool[S]: free, reachable and within time with the quickest route
+    cost: np.ndarray  # float[S]
+    entry: np.ndarray  # int[S], -1 where no landmark is valid
+    stage: np.ndarray  # int[S]: furthest constraint stage any landmark reached
+    visitor_valid: np.ndarray  # bool[S]
+    free_cells: int
+    out_of_range_cells: int
+    best_guide_score: tuple[float, int]  # (score, landmark) where the guide saw best
+    best_visitor_score: tuple[float, int]  # (effective score, landmark), among guide-valid states
+
+    @property
+    def states_evaluated(self) -> int:
+        return int(np.count_nonzero(self.visitor_valid))
+
+    def terms(self, state: int, entry: int) -> CostTerms:
+        """Eq. (1) for one (state, entry): the terms reported in the result."""
+        return _cost_of(
+            self.problem, self.guide_cell[[state]], self.visitor_cell[[state]], np.array([entry])
+        )
+
+    def reason(self) -> str:
+        """Which constraint ruled out what, for a no_solution answer."""
+        p = self.problem
+        counts = np.bincount(self.stage[self.visitor_valid], minlength=STAGE_OK + 1)
+        parts = [f"{counts[i]} by {STAGE_NAMES[i]}" for i in range(STAGE_OK) if counts[i]]
+        g_score, g_lm = self.best_guide_score
+        v_score, v_lm = self.best_visitor_score
+        hints = []
+        if counts[STAGE_GUIDE_VISIBILITY] and g_lm >= 0:
+            hints.append(
+                f"best guide score {g_score:.2f} (need {p.params.v_min_guide:.2f}) for "
+                f"{p.landmark_names[g_lm]}"
+            )
+        if counts[STAGE_VISITOR_VISIBILITY] and v_lm >= 0:
+            hints.append(
+                f"best visitor score {v_score:.2f} (need {p.params.v_min_visitor:.2f}) for "
+                f"{p.landmark_names[v_lm]}"
+            )
+        walls = int(np.count_nonzero(~self.visitor_valid))
+        ruled = "; ".join(parts) if parts else "none"
+        hint = f" ({'; '.join(hints)})" if hints else ""
+        return (
+            f"no state within range {p.guide_model.max_range_m:g} m where both see a landmark: "
+            f"of {self.states_evaluated} states, ruled out {ruled}{hint}; the visitor cell was "
+            f"blocked or unreachable in {walls} more; {self.out_of_range_cells} of "
+            f"{self.free_cells} free guide cells are out of range"
+        )
+
+
+@dataclass(frozen=True)
+class SearchOutcome:
+    """The best state a search found (None: no valid state among those it explored)."""
+
+    search: SearchName
+    state: int | None
+    entry: int | None
+    cost: float
+    states_explored: int
+
+
+def _cost_of(
+    problem: Problem, gcell: np.ndarray, vcell: np.ndarray, entry: np.ndarray
+) -> CostTerms:
+    p = problem
+    w = CostWeights.from_models(params=p.params, guide=p.guide_model, visitor=p.visitor_model)
+    lm = p.entry_landmark[entry]
+    d_g = p.d_guide_m.ravel()[gcell]
+    return eq1_cost(
+        w=w,
+        d_guide_m=d_g,
+        d_visitor_m=p.d_visitor_m.ravel()[vcell],
+        d_destination_m=p.d_destination_m.reshape(len(p.d_destination_m), -1)[
+            p.entry_destination[entry], vcell
+        ],
+        d_return_m=d_g,
+        route_duration_s=p.entry_duration_s[entry],
+        route_complexity=p.entry_complexity[entry],
+        visitor_score=p.visitor_score.reshape(len(p.visitor_score), -1)[lm, vcell]
+        * p.visitor_model.acuity,
+        guide_eye=p.eyes(gcell, p.guide_model.eye_height_m),
+        visitor_eye=p.eyes(vcell, p.visitor_model.eye_height_m),
+        landmark_center=p.landmark_center[lm],
+    )
+
+
+def in_range(problem: Problem) -> np.ndarray:
+    """Guide cells allowed by the range constraint d_g < D_max (the start cell always is)."""
+    d = problem.d_guide_m
+    return np.asarray(
+        problem.free & np.isfinite(d) & ((d < problem.guide_model.max_range_m) | (d == 0))
+    )
+
+
+def evaluate(problem: Problem) -> Evaluation:
+    """Check every constraint and compute c(X) = min_l c(l, X) for every state, vectorised."""
+    p = problem
+    ny, nx = p.shape
+    ring = ring_for(p.params, p.guide_model, p.visitor_model, p.resolution_m)
+    K = ring.size
+    free = p.free.ravel()
+    d_g_all = p.d_guide_m.ravel()
+    d_v_all = p.d_visitor_m.ravel()
+    guide_cells = np.flatnonzero(in_range(p))
+    G = len(guide_cells)
+
+    gcell = np.repeat(guide_cells, K)
+    off = np.tile(np.arange(K), G)
+    giy, gix = np.divmod(gcell, nx)
+    viy = giy + ring.offsets[off, 0] if K else giy
+    vix = gix + ring.offsets[off, 1] if K else gix
+    on_map = (viy >= 0) & (viy < ny) & (vix >= 0) & (vix < nx)
+    vcell = np.where(on_map, viy * nx + vix, -1)
+    vsafe = np.where(on_map, vcell, 0)
+    visitor_valid = on_map & free[vsafe] & np.isfinite(d_v_all[vsafe])
+
+    s_g, s_v = p.guide_model.speed_mps, p.visitor_model.speed_mps
+    d_g = d_g_all[gcell]
+    t_state = (
+        np.maximum(d_g / s_g, np.where(visitor_valid, d_v_all[vsafe], np.inf) / s_v) + d_g / s_g
+    )
+    t_max = p.params.t_max_s
+    min_dur = float(np.min(p.entry_duration_s)) if len(p.entry_duration_s) else 0.0
+    expandable = visitor_valid & (t_state + min_dur < t_max)
+
+    L = len(p.landmark_names)
+    gscore = p.guide_score.reshape(L, -1)
+    vscore = p.visitor_score.reshape(L, -1) * p.visitor_model.acuity  # effective score
+    gvis = gscore >= p.params.v_min_guide
+    vvis = p.visitor_score.reshape(L, -1) >= visitor_threshold(p.params, p.visitor_model)
+    guide_eyes = p.eyes(guide_cells, p.guide_model.eye_height_m)
+    elev = elevation_rad(guide_eyes[None, :, :], p.landmark_center[:, None, :])  # [L, G]
+    elev_ok = elev <= p.guide_model.max_pointing_elevation_rad
+    gpos = np.arange(len(gcell)) // max(K, 1)
+    d_dest = p.d_destination_m.reshape(len(p.d_destination_m), -1)
+
+    stage = np.full(len(gcell), -1, dtype=np.int64)
+    s_list: list[np.ndarray] = []
+    e_list: list[np.ndarray] = []
+    best_g = (-np.inf, -1)
+    best_v = (-np.inf, -1)
+    for e in range(len(p.entry_landmark)):
+        lm = int(p.entry_landmark[e])
+        ok_g = gvis[lm, gcell]
+        ok_v = vvis[lm, vsafe] & visitor_valid
+        ok_el = elev_ok[lm, gpos]
+        ok_t = (t_state + p.entry_duration_s[e] < t_max) & np.isfinite(
+            d_dest[p.entry_destination[e], vsafe]
+        )
+        st = np.where(
+            ~ok_g,
+            STAGE_GUIDE_VISIBILITY,
+            np.where(
+                ~ok_v,
+                STAGE_VISITOR_VISIBILITY,
+                np.where(~ok_el, STAGE_ELEVATION, np.where(~ok_t, STAGE_TIME, STAGE_BODIES)),
+            ),
+        )
+        np.maximum(stage, st, out=stage)
+        if G:
+            gs = float(gscore[lm, guide_cells].max())
+            if gs > best_g[0]:
+                best_g = (gs, lm)
+            seen_g = visitor_valid & ok_g
+            if seen_g.any():
+                vs = float(vscore[lm, vsafe[seen_g]].max())
+                if vs > best_v[0]:
+                    best_v = (vs, lm)
+        passing = np.flatnonzero(st == STAGE_BODIES)
+        s_list.append(passing)
+        e_list.append(np.full(len(passing), e, dtype=np.int64))
+
+    cost_s = np.full(len(gcell), np.inf)
+    entry_s = np.full(len(gcell), -1, dtype=np.int64)
+    s_idx = np.concatenate(s_list) if s_list else np.zeros(0, dtype=np.int64)
+    e_idx = np.concatenate(e_list) if e_list else np.zeros(0, dtype=np.int64)
+    if len(s_idx):
+        lm_idx = p.entry_landmark[e_idx]
+        clear = bodies_clear(
+            guide_eye=p.eyes(gcell[s_idx], p.guide_model.eye_height_m),
+            visitor_eye=p.eyes(vcell[s_idx], p.visitor_model.eye_height_m),
+            landmark_center=p.landmark_center[lm_idx],
+            floor_z=p.floor_z,
+            guide=p.guide_model,
+            visitor=p.visitor_model,
+            head_clearance_m=p.params.head_clearance_m,
+        )
+        s_idx, e_idx = s_idx[clear], e_idx[clear]
+        stage[s_idx] = STAGE_OK
+        costs = _cost_of(p, gcell[s_idx], vcell[s_idx], e_idx).cost
+        order = np.lexsort((costs, s_idx))
+        s_sorted = s_idx[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = s_sorted[1:] != s_sorted[:-1]
+        cost_s[s_sorted[first]] = costs[order][first]
+        entry_s[s_sorted[first]] = e_idx[order][first]
+
+    n_free = int(np.count_nonzero(free))
+    return Evaluation(
+        problem=p,
+        ring=ring,
+        guide_cell=gcell,
+        visitor_cell=vcell,
+        offset=off,
+        expandable=expandable,
+        cost=cost_s,
+        entry=entry_s,
+        stage=stage,
+        visitor_valid=visitor_valid,
+        free_cells=n_free,
+        out_of_range_cells=n_free - G,
+        best_guide_score=(float(best_g[0]), int(best_g[1])),
+        best_visitor_score=(float(best_v[0]), int(best_v[1])),
+    )
+
+
+def exhaustive(ev: Evaluation) -> SearchOutcome:
+    """The global optimum over every evaluated state."""
+    n = ev.states_evaluated
+    if not len(ev.cost) or not np.isfinite(ev.cost).any():
+        return SearchOutcome("exhaustive", None, None, float("inf"), n)
+    s = int(np.argmin(ev.cost))
+    return SearchOutcome("exhaustive", s, int(ev.entry[s]), float(ev.cost[s]), n)
+
+
+def _neighbour_rules(ring: Ring) -> np.ndarray:
+    """For each ring offset k, the moves (dy, dx, k') to a neighbouring state, padded with k'=-1.
+
+    Moves: both agents step together to an 8-neighbour cell; the guide steps while the visitor
+    stays (the offset changes); the visitor steps to an adjacent cell or ring offset.
+    """
+    K = ring.size
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(ring.offsets)}
+    rules: list[set[tuple[int, int, int]]] = []
+    for k in range(K):
+        oy, ox = (int(v) for v in ring.offsets[k])
+        moves = {(dy, dx, k) for dy, dx in _EIGHT}
+        for dy, dx in _EIGHT:
+            k2 = index.get((oy - dy, ox - dx))  # guide steps, visitor stays
+            if k2 is not None:
+                moves.add((dy, dx, k2))
+            k3 = index.get((oy + dy, ox + dx))  # visitor steps, guide stays
+            if k3 is not None:
+                moves.add((0, 0, k3))
+        if K > 1:
+            moves.add((0, 0, (k + 1) % K))
+            moves.add((0, 0, (k - 1) % K))
+        moves.discard((0, 0, k))
+        rules.append(moves)
+    width = max((len(r) for r in rules), default=0)
+    table = np.zeros((K, width, 3), dtype=np.int64)
+    table[:, :, 2] = -1
+    for k, moves in enumerate(rules):
+        for j, move in enumerate(sorted(moves)):
+            table[k, j] = move
+    return table
+
+
+def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> SearchOutcome:
+    """The paper's search (§V-D): propagate from the state nearest X0 in waves.
+
+    A closed state opens its neighbours unless it is blocked (a wall, an unreachable cell) or
+    breaks a constraint that only grows outward (range, time with the quickest route). With
+    ``restart_on_improvement`` (the authors' variant) the open set restarts from each new best.
+    """
+    name: SearchName = "propagation_restart" if restart_on_improvement else "propagation"
+    p = ev.problem
+    ny, nx = p.shape
+    K = ev.ring.size
+    if K == 0 or not len(ev.guide_cell):
+        return SearchOutcome(name, None, None, float("inf"), 0)
+    total = ny * nx * K
+    dense = ev.guide_cell * K + ev.offset
+    s_of = np.full(total, -1, dtype=np.int64)
+    s_of[dense] = np.arange(len(dense))
+    expandable = np.zeros(total, dtype=bool)
+    expandable[dense] = ev.expandable
+    cost = np.full(total, np.inf)
+    cost[dense] = ev.cost
+
+    seed = _seed(ev)
+    rules = _neighbour_rules(ev.ring)
+    r_dy, r_dx, r_k = rules[:, :, 0], rules[:, :, 1], rules[:, :, 2]
+    closed = np.zeros(total, dtype=bool)
+    seen = np.zeros(total, dtype=bool)
+    closed[seed] = seen[seed] = True
+    frontier = np.array([seed], dtype=np.int64)
+    best_id, best_cost = seed, float(cost[seed])
+    while frontier.size:
+        grow = frontier[expandable[frontier]]
+        if not grow.size:
+            break
+        cell, k = np.divmod(grow, K)
+        iy, ix = np.divmod(cell, nx)
+        niy = iy[:, None] + r_dy[k]
+        nix = ix[:, None] + r_dx[k]
+        nk = r_k[k]
+        ok = (nk >= 0) & (niy >= 0) & (niy < ny) & (nix >= 0) & (nix < nx)
+        nid = np.unique(((niy * nx + nix) * K + nk)[ok])
+        nid = nid[~closed[nid]]
+        if not nid.size:
+            break
+        closed[nid] = True
+        seen[nid] = True
+        frontier = nid
+        wave_best = int(nid[np.argmin(cost[nid])])
+        if cost[wave_best] < best_cost:
+            best_id, best_cost = wave_best, float(cost[wave_best])
+            if restart_on_improvement:
+                # the open set restarts from the new best: the rest of the wave is dropped
+                others = nid[nid != wave_best]
+                closed[others] = False
+                frontier = np.array([wave_best], dtype=np.int64)
+    explored = int(np.count_nonzero(seen))
+    if not np.isfinite(best_cost):
+        return SearchOutcome(name, None, None, float("inf"), explored)
+    s = int(s_of[best_id])
+    return SearchOutcome(name, s, int(ev.entry[s]), best_cost, explored)
+
+
+def _seed(ev: Evaluation) -> int:
+    """Dense id of the expandable state nearest X0 (guide start cell, visitor's start)."""
+    p = ev.problem
+    nx = p.shape[1]
+    K = ev.ring.size
+    g0 = p.guide_start[0] * nx + p.guide_start[1]
+    v0 = np.array(p.cell_xy(np.array([p.visitor_start[0] * nx + p.visitor_start[1]]))[0])
+    g0_xy = p.cell_xy(np.array([g0]))[0]
+    cand = np.flatnonzero(ev.expandable)
+    if not len(cand):
+        at_start = np.flatnonzero(ev.guide_cell == g0)
+        cand = at_start if len(at_start) else np.arange(len(ev.guide_cell))
+    gxy = p.cell_xy(ev.guide_cell[cand])
+    vxy = p.cell_xy(np.where(ev.visitor_cell[cand] >= 0, ev.visitor_cell[cand], g0))
+    dist = np.linalg.norm(gxy - g0_xy, axis=1) + np.linalg.norm(vxy - v0, axis=1)
+    s = int(cand[int(np.argmin(dist))])
+    return int(ev.guide_cell[s] * K + ev.offset[s])
+
+
+def run_search(ev: Evaluation, search: SearchName) -> SearchOutcome:
+    if search == "exhaustive":
+        return exhaustive(ev)
+    return propagation(ev, restart_on_improvement=search == "propagation_restart")
