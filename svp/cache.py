@@ -1,0 +1,191 @@
+"""On-disk cache of a scenario's navigation and visibility grids.
+
+One npz file per (scenario content, grid parameters): its name carries a hash of the mesh
+bytes and spec (``Scenario.content_hash``), the resolution, eye heights, rays, agent size,
+backend and a format version, so changing any of them builds a new file. Files are written
+through a temporary file and ``os.replace``: two processes never read half a file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import logging
+import os
+import re
+import time
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from svp.navgrid import NavGrid, build_navgrid
+from svp.scenario import Scenario
+from svp.visibility import BACKENDS, VisibilityGrid, write_npz_atomic
+
+log = logging.getLogger(__name__)
+
+#: Bump when the content of a cache file changes meaning.
+CACHE_FORMAT_VERSION = 1
+
+#: Grid parameters not in the scenario's [grid] table (documented defaults).
+AGENT_RADIUS_M = 0.3
+CLEARANCE_HEIGHT_M = 1.8
+STEP_HEIGHT_M = 0.1
+RAYS_PER_LANDMARK = 1024
+MIN_SCORE = 0.05
+
+#: Backends living in their own module, imported only when asked for.
+_LAZY_BACKENDS = {"render": "svp.render"}
+
+
+def default_cache_dir() -> Path:
+    """``$SVP_CACHE_DIR``, else ``~/.cache/svp``."""
+    env = os.environ.get("SVP_CACHE_DIR")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "svp"
+
+
+@dataclass(frozen=True)
+class Grids:
+    navgrid: NavGrid
+    visibility: VisibilityGrid
+
+
+def _backend(name: str) -> object:
+    if name not in BACKENDS and name in _LAZY_BACKENDS:
+        importlib.import_module(_LAZY_BACKENDS[name])  # registers itself in BACKENDS
+    try:
+        return BACKENDS[name]
+    except KeyError:
+        known = sorted(set(BACKENDS) | set(_LAZY_BACKENDS))
+        raise ValueError(
+            f"unknown visibility backend {name!r} (known: {', '.join(known)})"
+        ) from None
+
+
+def cache_key(
+    scenario: Scenario,
+    *,
+    resolution_m: float,
+    eye_heights_m: Sequence[float],
+    backend: str,
+    rays_per_landmark: int = RAYS_PER_LANDMARK,
+    min_score: float = MIN_SCORE,
+    agent_radius_m: float = AGENT_RADIUS_M,
+    clearance_height_m: float = CLEARANCE_HEIGHT_M,
+    step_height_m: float = STEP_HEIGHT_M,
+) -> str:
+    """Hex digest naming the cache file of these grids."""
+    params = {
+        "format": CACHE_FORMAT_VERSION,
+        "content": scenario.content_hash,
+        "resolution_m": float(resolution_m),
+        "eye_heights_m": [float(h) for h in eye_heights_m],
+        "backend": backend,
+        "rays_per_landmark": int(rays_per_landmark),
+        "min_score": float(min_score),
+        "agent_radius_m": float(agent_radius_m),
+        "clearance_height_m": float(clearance_height_m),
+        "step_height_m": float(step_height_m),
+    }
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
+
+
+def cache_path(scenario: Scenario, key: str, cache_dir: Path) -> Path:
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name)[:64] or "scenario"
+    return cache_dir / f"{safe}-{key[:24]}.npz"
+
+
+def save_grids(path: Path, grids: Grids) -> None:
+    nav = grids.navgrid
+    meta = {
+        "format": CACHE_FORMAT_VERSION,
+        "origin_xy": list(nav.origin_xy),
+        "resolution_m": nav.resolution_m,
+        "floor_z": nav.floor_z,
+    }
+    arrays = {"nav_meta": np.array(json.dumps(meta)), "nav_free": nav.free}
+    arrays.update(grids.visibility.to_arrays(prefix="vis_"))
+    write_npz_atomic(path, arrays)
+
+
+def load_grids(path: Path) -> Grids:
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["nav_meta"]))
+        if meta.get("format") != CACHE_FORMAT_VERSION:
+            raise ValueError(f"cache format {meta.get('format')} is not {CACHE_FORMAT_VERSION}")
+        nav = NavGrid(
+            origin_xy=(float(meta["origin_xy"][0]), float(meta["origin_xy"][1])),
+            resolution_m=float(meta["resolution_m"]),
+            free=np.asarray(z["nav_free"], dtype=bool),
+            floor_z=float(meta["floor_z"]),
+        )
+        vis = VisibilityGrid.from_arrays(z, prefix="vis_")
+    if vis.shape != nav.shape:
+        raise ValueError("visibility and navigation grids differ in shape")
+    return Grids(navgrid=nav, visibility=vis)
+
+
+def load_or_build_grids(
+    scenario: Scenario,
+    *,
+    resolution_m: float | None = None,
+    eye_heights_m: Sequence[float] | None = None,
+    backend: str = "ray",
+    cache_dir: Path | None = None,
+    progress: bool = False,
+    workers: int = 2,
+    rebuild: bool = False,
+) -> Grids:
+    """The scenario's grids from the cache, built (and cached) when missing or stale.
+
+    Defaults come from the scenario's ``[grid]`` table. ``rebuild`` ignores a cached file.
+    """
+    build_vis = _backend(backend)
+    res = float(resolution_m if resolution_m is not None else scenario.spec.grid.resolution_m)
+    heights = [
+        float(h)
+        for h in (eye_heights_m if eye_heights_m is not None else scenario.spec.grid.eye_heights_m)
+    ]
+    if not res > 0.0:
+        raise ValueError(f"resolution_m must be positive, not {res}")
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    key = cache_key(scenario, resolution_m=res, eye_heights_m=heights, backend=backend)
+    path = cache_path(scenario, key, directory)
+    if not rebuild and path.is_file():
+        try:
+            grids = load_grids(path)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            log.warning("cache file %s is unreadable (%s): rebuilding it", path, exc)
+        else:
+            log.info("grids of %s loaded from %s", scenario.name, path)
+            return grids
+    t0 = time.perf_counter()
+    nav = build_navgrid(
+        scenario,
+        resolution_m=res,
+        agent_radius_m=AGENT_RADIUS_M,
+        clearance_height_m=CLEARANCE_HEIGHT_M,
+        step_height_m=STEP_HEIGHT_M,
+    )
+    vis = build_vis(  # type: ignore[operator]
+        scenario,
+        nav,
+        eye_heights_m=heights,
+        rays_per_landmark=RAYS_PER_LANDMARK,
+        min_score=MIN_SCORE,
+        workers=workers,
+        progress=progress,
+    )
+    grids = Grids(navgrid=nav, visibility=vis)
+    save_grids(path, grids)
+    log.info(
+        "grids of %s built in %.1f s and cached in %s",
+        scenario.name,
+        time.perf_counter() - t0,
+        path,
+    )
+    return grids

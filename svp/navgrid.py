@@ -1,0 +1,352 @@
+"""The navigation grid (paper §V-A, §V-C.1): where agents can stand, and path lengths over it.
+
+Derived from the mesh, never drawn by hand. A cell is free when there is floor under its centre
+and nothing stands between just above the floor (``step_height_m``) and head height
+(``clearance_height_m``) within ``agent_radius_m`` of it. The test runs on a fine sub-grid so
+that thin walls and narrow doors come out right whatever the cell size:
+
+* downward rays from just above the floor find the floor (a hole or a stairwell has none);
+* horizontal cross-sections of the mesh at several heights in the band are rasterised
+  (meshes need not be watertight: a wall is its faces, not its volume);
+* downward rays from head height catch anything whose top lies in the band (tables, boxes);
+* obstacles and missing floor are grown by the agent's radius (an exact distance transform).
+
+Shortest path lengths use Dijkstra on the 8-connected free cells with true diagonal lengths and
+no corner cutting past a blocked cell; the sparse graph is built once per grid.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from svp.errors import RequestError
+from svp.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+#: Finest spacing of the sub-grid on which free space is decided (m).
+SUBGRID_SPACING_M = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class NavGrid:
+    """Free cells of the floor, indexed ``[iy, ix]``; cell centres at ``origin + index * res``."""
+
+    origin_xy: tuple[float, float]  # scenario-frame x, y of the CENTRE of cell [0, 0]
+    resolution_m: float
+    free: np.ndarray  # bool [ny, nx]
+    floor_z: float
+
+    def __post_init__(self) -> None:
+        if self.free.ndim != 2 or self.free.dtype != np.bool_:
+            raise ValueError("NavGrid.free must be a 2-D bool array")
+        if not self.resolution_m > 0.0:
+            raise ValueError("NavGrid.resolution_m must be positive")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(ny, nx)."""
+        return (int(self.free.shape[0]), int(self.free.shape[1]))
+
+    @property
+    def bounds_xy(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the cells' outer edges."""
+        ny, nx = self.shape
+        h = self.resolution_m / 2.0
+        x0, y0 = self.origin_xy
+        return (
+            x0 - h,
+            y0 - h,
+            x0 + (nx - 1) * self.resolution_m + h,
+            y0 + (ny - 1) * self.resolution_m + h,
+        )
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
+        """(iy, ix) of the cell holding (x, y), or None off the array (or NaN)."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return None
+        ix = math.floor((x - self.origin_xy[0]) / self.resolution_m + 0.5)
+        iy = math.floor((y - self.origin_xy[1]) / self.resolution_m + 0.5)
+        ny, nx = self.shape
+        if 0 <= ix < nx and 0 <= iy < ny:
+            return (iy, ix)
+        return None
+
+    def center_of(self, iy: int, ix: int) -> tuple[float, float]:
+        return (
+            self.origin_xy[0] + ix * self.resolution_m,
+            self.origin_xy[1] + iy * self.resolution_m,
+        )
+
+    def centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """X, Y arrays [ny, nx] of the cell centres."""
+        ny, nx = self.shape
+        xs = self.origin_xy[0] + np.arange(nx) * self.resolution_m
+        ys = self.origin_xy[1] + np.arange(ny) * self.resolution_m
+        X, Y = np.meshgrid(xs, ys)
+        return X, Y
+
+    def nearest_free(self, x: float, y: float, *, max_snap_m: float = 0.75) -> tuple[int, int]:
+        """The free cell whose centre is nearest (x, y), within ``max_snap_m``.
+
+        A point off the map, in an obstacle farther than ``max_snap_m`` from free space, or not
+        a number, is a :class:`RequestError` naming the point.
+        """
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise RequestError(f"point ({x}, {y}) is not a finite position")
+        if self.cell_of(x, y) is None:
+            xmin, ymin, xmax, ymax = self.bounds_xy
+            raise RequestError(
+                f"point ({x:.2f}, {y:.2f}) is off the map "
+                f"(x in [{xmin:.2f}, {xmax:.2f}], y in [{ymin:.2f}, {ymax:.2f}])"
+            )
+        res = self.resolution_m
+        fx = (x - self.origin_xy[0]) / res
+        fy = (y - self.origin_xy[1]) / res
+        k = math.ceil(max_snap_m / res) + 1
+        ny, nx = self.shape
+        ix0, ix1 = max(0, math.floor(fx) - k), min(nx, math.floor(fx) + k + 2)
+        iy0, iy1 = max(0, math.floor(fy) - k), min(ny, math.floor(fy) + k + 2)
+        window = self.free[iy0:iy1, ix0:ix1]
+        if window.any():
+            iys, ixs = np.nonzero(window)
+            d2 = ((ixs + ix0 - fx) ** 2 + (iys + iy0 - fy) ** 2) * res * res
+            best = int(np.argmin(d2))
+            if d2[best] <= max_snap_m * max_snap_m + 1e-12:
+                return (int(iys[best] + iy0), int(ixs[best] + ix0))
+        raise RequestError(
+            f"point ({x:.2f}, {y:.2f}) is not on free floor: no free cell within {max_snap_m:g} m"
+        )
+
+    @cached_property
+    def _graph(self) -> csr_matrix:
+        """Undirected 8-connected graph over all cells; edges only between free cells."""
+        ny, nx = self.shape
+        f = self.free
+        idx = np.arange(ny * nx).reshape(ny, nx)
+        res = self.resolution_m
+        diag = res * math.sqrt(2.0)
+        rows: list[np.ndarray] = []
+        cols: list[np.ndarray] = []
+        weights: list[np.ndarray] = []
+
+        def add(mask: np.ndarray, a: np.ndarray, b: np.ndarray, w: float) -> None:
+            rows.append(a[mask])
+            cols.append(b[mask])
+            weights.append(np.full(int(mask.sum()), w))
+
+        # right and up neighbours
+        add(f[:, :-1] & f[:, 1:], idx[:, :-1], idx[:, 1:], res)
+        add(f[:-1, :] & f[1:, :], idx[:-1, :], idx[1:, :], res)
+        # diagonals, only when both orthogonal cells they pass are free (no corner cutting)
+        d1 = f[:-1, :-1] & f[1:, 1:] & f[:-1, 1:] & f[1:, :-1]
+        add(d1, idx[:-1, :-1], idx[1:, 1:], diag)
+        add(d1, idx[:-1, 1:], idx[1:, :-1], diag)
+        r = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+        c = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
+        w = np.concatenate(weights) if weights else np.zeros(0)
+        n = ny * nx
+        g = coo_matrix(
+            (np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
+        )
+        return g.tocsr()
+
+    def distances_from(self, x: float, y: float) -> np.ndarray:
+        """float64 [ny, nx]: shortest path length (m) from the free cell nearest (x, y); inf
+        where unreachable (blocked cells included)."""
+        iy, ix = self.nearest_free(x, y)
+        src = iy * self.shape[1] + ix
+        d = dijkstra(self._graph, directed=True, indices=src)
+        return np.asarray(d, dtype=np.float64).reshape(self.shape)
+
+    def path(self, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> np.ndarray:
+        """[k, 2] cell-centre waypoints of a shortest path, first = start snapped, last = goal
+        snapped. :class:`RequestError` when the goal cannot be reached."""
+        sy, sx = self.nearest_free(*start_xy)
+        gy, gx = self.nearest_free(*goal_xy)
+        nx = self.shape[1]
+        src, dst = sy * nx + sx, gy * nx + gx
+        _, pred = dijkstra(self._graph, directed=True, indices=src, return_predecessors=True)
+        if src != dst and pred[dst] < 0:
+            raise RequestError(
+                f"no path on free floor from ({start_xy[0]:.2f}, {start_xy[1]:.2f}) "
+                f"to ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})"
+            )
+        chain = [dst]
+        while chain[-1] != src:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        ids = np.asarray(chain)
+        iys, ixs = np.divmod(ids, nx)
+        return np.stack(
+            [
+                self.origin_xy[0] + ixs * self.resolution_m,
+                self.origin_xy[1] + iys * self.resolution_m,
+            ],
+            axis=1,
+        )
+
+    def exit_point(
+        self, x: float, y: float, *, from_xy: tuple[float, float]
+    ) -> tuple[float, float]:
+        """Where a visitor heading for (x, y) leaves the grid (paper §V-A).
+
+        A destination on a free cell is returned as is; otherwise the centre of the free cell
+        nearest (x, y) among those reachable from ``from_xy``.
+        """
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise RequestError(f"destination ({x}, {y}) is not a finite position")
+        cell = self.cell_of(x, y)
+        if cell is not None and self.free[cell]:
+            return (float(x), float(y))
+        reach = np.isfinite(self.distances_from(*from_xy))
+        X, Y = self.centers()
+        d2 = np.where(reach, (X - x) ** 2 + (Y - y) ** 2, np.inf)
+        best = int(np.argmin(d2))
+        if not math.isfinite(float(d2.flat[best])):
+            raise RequestError(
+                f"destination ({x:.2f}, {y:.2f}): no free cell is reachable from "
+                f"({from_xy[0]:.2f}, {from_xy[1]:.2f})"
+            )
+        iy, ix = divmod(best, self.shape[1])
+        return self.center_of(iy, ix)
+
+
+def _first_hit_z(
+    mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, *, chunk: int = 1 << 20
+) -> np.ndarray:
+    """z of each ray's first hit, NaN where it hits nothing."""
+    out = np.full(len(origins), np.nan)
+    ray = mesh.ray
+    for s in range(0, len(origins), chunk):
+        o, d = origins[s : s + chunk], directions[s : s + chunk]
+        tri, idx_ray, loc = ray.intersects_id(o, d, multiple_hits=False, return_locations=True)
+        if len(idx_ray):
+            out[s + np.asarray(idx_ray)] = np.asarray(loc)[:, 2]
+    return out
+
+
+def _rasterise_segments(
+    segments_xy: np.ndarray, *, xmin: float, ymin: float, spacing_m: float, shape: tuple[int, int]
+) -> np.ndarray:
+    """bool [sy, sx]: sub-cells touched by densely sampled points of the 2-D segments."""
+    mask = np.zeros(shape, dtype=bool)
+    if len(segments_xy) == 0:
+        return mask
+    a, b = segments_xy[:, 0, :], segments_xy[:, 1, :]
+    length = np.linalg.norm(b - a, axis=1)
+    m = np.ceil(length / (0.5 * spacing_m)).astype(np.int64) + 1  # samples per segment
+    starts = np.repeat(np.cumsum(m) - m, m)
+    seg = np.repeat(np.arange(len(m)), m)
+    t = (np.arange(int(m.sum())) - starts) / np.maximum(m[seg] - 1, 1)
+    pts = a[seg] + (b[seg] - a[seg]) * t[:, None]
+    ix = np.floor((pts[:, 0] - xmin) / spacing_m).astype(np.int64)
+    iy = np.floor((pts[:, 1] - ymin) / spacing_m).astype(np.int64)
+    ok = (ix >= 0) & (ix < shape[1]) & (iy >= 0) & (iy < shape[0])
+    mask[iy[ok], ix[ok]] = True
+    return mask
+
+
+def build_navgrid(
+    scenario: Scenario,
+    *,
+    resolution_m: float,
+    agent_radius_m: float = 0.3,
+    clearance_height_m: float = 1.8,
+    step_height_m: float = 0.1,
+) -> NavGrid:
+    """Derive the navigation grid from the scenario's mesh (see the module docstring)."""
+    if not resolution_m > 0.0:
+        raise ValueError(f"resolution_m must be positive, not {resolution_m}")
+    if not 0.0 <= step_height_m < clearance_height_m:
+        raise ValueError("need 0 <= step_height_m < clearance_height_m")
+    if agent_radius_m < 0.0:
+        raise ValueError("agent_radius_m must not be negative")
+    t0 = time.perf_counter()
+    mesh = scenario.mesh
+    floor_z = scenario.floor_z
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    nx = max(1, math.ceil((xmax - xmin) / resolution_m - 1e-9))
+    ny = max(1, math.ceil((ymax - ymin) / resolution_m - 1e-9))
+    # odd sub-grid factor: a cell's centre is the centre of one sub-cell
+    fine = min(SUBGRID_SPACING_M, max(agent_radius_m, 0.06) / 3.0)
+    k = max(1, math.ceil(resolution_m / fine - 1e-9))
+    if k % 2 == 0:
+        k += 1
+    spacing = resolution_m / k
+    sub_shape = (ny * k, nx * k)
+    xs = xmin + (np.arange(sub_shape[1]) + 0.5) * spacing
+    ys = ymin + (np.arange(sub_shape[0]) + 0.5) * spacing
+    SX, SY = np.meshgrid(xs, ys)
+    n_sub = SX.size
+
+    def rays_from(z: float, dz: float) -> tuple[np.ndarray, np.ndarray]:
+        o = np.stack([SX.ravel(), SY.ravel(), np.full(n_sub, z)], axis=1)
+        d = np.zeros_like(o)
+        d[:, 2] = dz
+        return o, d
+
+    # floor under the sub-cell: the first surface below just-above-floor is at floor level
+    o, d = rays_from(floor_z + step_height_m + 1e-3, -1.0)
+    z_floor = _first_hit_z(mesh, o, d).reshape(sub_shape)
+    tol = max(step_height_m, 0.02)
+    has_floor = np.abs(z_floor - floor_z) <= tol  # NaN compares False: no floor
+
+    # anything whose top lies in the band, seen from head height
+    o, d = rays_from(floor_z + clearance_height_m, -1.0)
+    z_top = _first_hit_z(mesh, o, d).reshape(sub_shape)
+    blocked = z_top > floor_z + step_height_m + 1e-3  # NaN -> False
+
+    # cross-sections of the band
+    band = clearance_height_m - step_height_m
+    n_planes = max(3, math.ceil(band / 0.25) + 1)
+    heights = floor_z + np.linspace(step_height_m + 0.02, clearance_height_m - 0.01, n_planes)
+    segs: list[np.ndarray] = []
+    for h in heights:
+        lines = trimesh.intersections.mesh_plane(
+            mesh, plane_normal=[0, 0, 1], plane_origin=[0, 0, h]
+        )
+        if len(lines):
+            segs.append(np.asarray(lines)[:, :, :2])
+    if segs:
+        blocked |= _rasterise_segments(
+            np.concatenate(segs), xmin=xmin, ymin=ymin, spacing_m=spacing, shape=sub_shape
+        )
+
+    # grow obstacles and missing floor by the agent's radius
+    bad = blocked | ~has_floor
+    if bad.any() and agent_radius_m > 0.0:
+        dist = ndimage.distance_transform_edt(~bad) * spacing
+        bad = dist <= agent_radius_m
+    free_sub = ~bad
+    c = k // 2
+    free = np.ascontiguousarray(free_sub[c::k, c::k][:ny, :nx])
+    grid = NavGrid(
+        origin_xy=(xmin + resolution_m / 2.0, ymin + resolution_m / 2.0),
+        resolution_m=float(resolution_m),
+        free=free,
+        floor_z=float(floor_z),
+    )
+    log.info(
+        "navgrid %s: %d x %d cells at %.2f m, %d free (sub-grid %d x %d at %.3f m) in %.2f s",
+        scenario.name,
+        nx,
+        ny,
+        resolution_m,
+        int(free.sum()),
+        sub_shape[1],
+        sub_shape[0],
+        spacing,
+        time.perf_counter() - t0,
+    )
+    return grid

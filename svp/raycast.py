@@ -1,0 +1,202 @@
+"""The ray-casting engine of the visibility grid: trimesh over Embree (the ``embreex`` wheel).
+
+A landmark's visible solid angle from an eye is measured by rays aimed only at the cone that
+bounds the landmark (the bounding sphere of its vertices), laid on a spherical Fibonacci
+lattice over the cone's cap: uniform in solid angle and stratified, so a small sign gets as
+many rays as a shop front. The answer is the cone's solid angle times the fraction of rays
+whose first hit belongs to the landmark; every other face of the scene occludes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import trimesh
+
+from svp.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+#: first_hit_owner codes besides landmark indices
+OTHER_GEOMETRY = -1
+NOTHING = -2
+
+_GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+#: Rays per embree call: bounds the memory of one batch (about 40 bytes a ray).
+RAYS_PER_CALL = 1 << 21
+
+
+def _embree_intersector(mesh: object) -> object:
+    """The mesh's Embree intersector; a loud error when embreex is missing."""
+    try:
+        import embreex  # noqa: F401
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise RuntimeError(
+            "the embreex package is required for ray casting (pip install embreex): "
+            f"trimesh's numpy ray engine is 1000x slower ({exc})"
+        ) from exc
+    ray = mesh.ray  # type: ignore[attr-defined]
+    if not isinstance(ray, RayMeshIntersector):
+        raise RuntimeError(
+            f"trimesh chose {type(ray).__module__}.{type(ray).__name__}, not the Embree "
+            "intersector: is embreex importable?"
+        )
+    return ray
+
+
+def lattice(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(u, phi) of an n-point spherical Fibonacci lattice: u in (0, 1) uniform in solid angle
+    from the cap's axis outwards, phi the azimuth."""
+    i = np.arange(n, dtype=np.float64)
+    return (i + 0.5) / n, np.mod(i * _GOLDEN_ANGLE, 2.0 * math.pi)
+
+
+def cone_directions(axes: np.ndarray, cos_half: np.ndarray, n: int) -> np.ndarray:
+    """float32 [M, n, 3]: n lattice directions over each cone (unit axis [M, 3], cos of the
+    half-angle [M]); cos_half = -1 covers the whole sphere."""
+    u, phi = lattice(n)
+    cz = 1.0 - u[None, :] * (1.0 - cos_half[:, None])  # [M, n]
+    sz = np.sqrt(np.clip(1.0 - cz * cz, 0.0, None))
+    cp, sp = np.cos(phi)[None, :], np.sin(phi)[None, :]
+    helper = np.zeros_like(axes)
+    use_x = np.abs(axes[:, 2]) > 0.9
+    helper[use_x, 0] = 1.0
+    helper[~use_x, 2] = 1.0
+    e1 = np.cross(axes, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(axes, e1)
+    out = (
+        (sz * cp)[:, :, None] * e1[:, None, :]
+        + (sz * sp)[:, :, None] * e2[:, None, :]
+        + cz[:, :, None] * axes[:, None, :]
+    )
+    return out.astype(np.float32)
+
+
+def bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """A sphere holding every vertex: centre of the bounding box, radius to the farthest one."""
+    v = np.asarray(vertices, dtype=np.float64)
+    c = (v.min(axis=0) + v.max(axis=0)) / 2.0
+    r = float(np.sqrt(((v - c) ** 2).sum(axis=1).max()))
+    return c, r * (1.0 + 1e-6) + 1e-9
+
+
+class SceneRaycaster:
+    """First hits and landmark solid angles over one scenario's merged mesh (built once)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self._setup(
+            mesh=scenario.mesh,
+            face_owner=np.asarray(scenario.face_landmark),
+            landmark_names=tuple(lm.name for lm in scenario.landmarks),
+            landmark_vertices=[np.asarray(lm.mesh.vertices) for lm in scenario.landmarks],
+        )
+
+    @classmethod
+    def from_arrays(
+        cls,
+        *,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        face_owner: np.ndarray,
+        landmark_names: tuple[str, ...],
+        landmark_vertices: list[np.ndarray],
+    ) -> SceneRaycaster:
+        """Rebuild from plain arrays (what a worker process receives)."""
+        self = cls.__new__(cls)
+        mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+        self._setup(
+            mesh=mesh,
+            face_owner=face_owner,
+            landmark_names=landmark_names,
+            landmark_vertices=landmark_vertices,
+        )
+        return self
+
+    def to_arrays(self) -> dict[str, object]:
+        """Keyword arguments of :meth:`from_arrays`."""
+        return {
+            "vertices": np.asarray(self.mesh.vertices),
+            "faces": np.asarray(self.mesh.faces),
+            "face_owner": self._owner_lut[:-1].copy(),
+            "landmark_names": self.landmark_names,
+            "landmark_vertices": self._landmark_vertices,
+        }
+
+    def _setup(
+        self,
+        *,
+        mesh: trimesh.Trimesh,
+        face_owner: np.ndarray,
+        landmark_names: tuple[str, ...],
+        landmark_vertices: list[np.ndarray],
+    ) -> None:
+        self.mesh = mesh
+        self._ray = _embree_intersector(mesh)
+        owner = np.asarray(face_owner, dtype=np.int32)
+        if len(owner) != len(mesh.faces):
+            raise ValueError("face_landmark does not match the merged mesh's faces")
+        # embree's -1 (no hit) indexes the last slot
+        self._owner_lut = np.concatenate([owner, np.array([NOTHING], dtype=np.int32)])
+        self.landmark_names = landmark_names
+        self._landmark_vertices = landmark_vertices
+        spheres = [bounding_sphere(v) for v in landmark_vertices]
+        self.sphere_centers = np.array([c for c, _ in spheres], dtype=np.float64).reshape(-1, 3)
+        self.sphere_radii = np.array([r for _, r in spheres], dtype=np.float64)
+        # build the Embree scene now, so a worker pays for it once
+        self.first_hit_owner(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
+
+    def first_hit_owner(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """int32 [n]: landmark index of each ray's first hit, -1 other geometry, -2 nothing."""
+        origins = np.asarray(origins)
+        directions = np.asarray(directions)
+        if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
+            raise ValueError("origins and directions must both be [n, 3]")
+        out = np.empty(len(origins), dtype=np.int32)
+        for s in range(0, len(origins), RAYS_PER_CALL):
+            tri = self._ray.intersects_first(  # type: ignore[attr-defined]
+                origins[s : s + RAYS_PER_CALL], directions[s : s + RAYS_PER_CALL]
+            )
+            out[s : s + RAYS_PER_CALL] = self._owner_lut[np.asarray(tri)]
+        return out
+
+    def landmark_solid_angles(
+        self, eyes_xyz: np.ndarray, landmark: int, *, rays: int = 1024
+    ) -> np.ndarray:
+        """float64 [M]: visible solid angle (sr) of ``landmark`` from each eye [M, 3]."""
+        eyes = np.asarray(eyes_xyz, dtype=np.float64).reshape(-1, 3)
+        if not 0 <= landmark < len(self.sphere_radii):
+            raise IndexError(f"landmark index {landmark} out of range")
+        if rays < 1:
+            raise ValueError("rays must be positive")
+        out = np.zeros(len(eyes))
+        per_call = max(1, RAYS_PER_CALL // rays)
+        c, r = self.sphere_centers[landmark], self.sphere_radii[landmark]
+        for s in range(0, len(eyes), per_call):
+            e = eyes[s : s + per_call]
+            v = c[None, :] - e
+            d = np.linalg.norm(v, axis=1)
+            inside = d <= r
+            axes = np.where(
+                inside[:, None], np.array([0.0, 0.0, 1.0]), v / np.where(d > 0, d, 1.0)[:, None]
+            )
+            sin_half = np.where(inside, 1.0, r / np.where(d > 0, d, 1.0))
+            cos_half = np.where(inside, -1.0, np.sqrt(np.clip(1.0 - sin_half**2, 0.0, 1.0)))
+            cone_sr = 2.0 * math.pi * (1.0 - cos_half)
+            dirs = cone_directions(axes, cos_half, rays).reshape(-1, 3)
+            origins = np.repeat(e.astype(np.float32), rays, axis=0)
+            owner = self.first_hit_owner(origins, dirs).reshape(len(e), rays)
+            out[s : s + per_call] = cone_sr * (owner == landmark).mean(axis=1)
+        return out
+
+    def landmark_solid_angle(
+        self, eye_xyz: np.ndarray, landmark: int, *, rays: int = 2048
+    ) -> float:
+        """Visible solid angle (sr) of ``landmark`` from one eye, every other face occluding."""
+        return float(
+            self.landmark_solid_angles(np.asarray(eye_xyz).reshape(1, 3), landmark, rays=rays)[0]
+        )
