@@ -206,3 +206,6 @@ class PlanResult(BaseModel):
     guiding: bool = False
     states_explored: int = 0
     planning_time_s: float = 0.0
+    search: str | None = Field(
+        None, description="Which search produced this answer (PlannerParams.search)."
+    )
