@@ -1,0 +1,99 @@
+"""Talking with the visitor: utterances out, answers in (``dialogue/say``, ``dialogue/answer``)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+
+from py_trees.common import Status
+
+from behaviours.base import TaskBehaviour, TaskContext
+from guide_agent.messages import AnswerAct, GuidanceRequest, Utterance, UtteranceAct
+from svp.models import Pose2
+
+log = logging.getLogger(__name__)
+
+#: Builds what to say from the behaviour (its blackboard): (text, landmark, target).
+Compose = Callable[[TaskBehaviour], tuple[str, str | None, Pose2 | None]]
+
+
+def landmark_words(name: str) -> str:
+    """A landmark's name as the robot says it (``shop_b_sign`` -> ``shop b sign``)."""
+    return name.replace("_", " ").replace("-", " ")
+
+
+class Say(TaskBehaviour):
+    """Publish one Utterance of the current request; succeeds at once (speech is the dialogue's
+    business). Fails only when there is no request to speak about."""
+
+    def __init__(self, name: str, *, ctx: TaskContext, act: UtteranceAct, compose: Compose) -> None:
+        super().__init__(name, ctx=ctx)
+        self.act = act
+        self.compose = compose
+
+    def update(self) -> Status:
+        request: GuidanceRequest | None = self.get("request")
+        if request is None:
+            return self.fail("nothing to say: no request")
+        text, landmark, target = self.compose(self)
+        utterance = Utterance(
+            request_id=request.request_id, act=self.act, text=text, landmark=landmark, target=target
+        )
+        self.ctx.bus.put(self.ctx.bus.keys.dialogue_say, utterance)
+        self.feedback_message = f"{self.act}: {text}"
+        log.info("say [%s] %s: %s", request.request_id, self.act, text)
+        return Status.SUCCESS
+
+
+class WaitForAnswer(TaskBehaviour):
+    """Wait for the visitor's next answer to the current request, at most ``timeout_s`` (world
+    seconds, scaled). Each answer act maps to SUCCESS or FAILURE; an act not in ``outcomes`` is
+    ignored, and a timeout returns ``on_timeout``. Only answers that arrive after this behaviour
+    started count, so a late answer to an earlier question is not taken for this one."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        outcomes: Mapping[AnswerAct, Status],
+        timeout_s: float,
+        on_timeout: Status = Status.FAILURE,
+        failure_reason: str = "the visitor said {answer}",
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.outcomes = dict(outcomes)
+        self.timeout_s = timeout_s
+        self.on_timeout = on_timeout
+        self.failure_reason = failure_reason
+        self._since_seq = 0
+        self._deadline = 0.0
+
+    def initialise(self) -> None:
+        self._since_seq = self.ctx.bus.next_answer_seq()
+        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
+        self.feedback_message = "waiting for an answer"
+
+    def update(self) -> Status:
+        request: GuidanceRequest | None = self.get("request")
+        if request is None:
+            return self.fail("no request to wait an answer for")
+        for timed in self.ctx.bus.answers:
+            if timed.seq < self._since_seq or timed.answer.request_id != request.request_id:
+                continue
+            self._since_seq = timed.seq + 1
+            status = self.outcomes.get(timed.answer.act)
+            if status is None:
+                log.info("ignored answer %r to %s", timed.answer.act, self.name)
+                continue
+            self.bb.set("last_answer", timed.answer.act)
+            if status == Status.FAILURE:
+                return self.fail(self.failure_reason.format(answer=timed.answer.act))
+            self.feedback_message = f"answered {timed.answer.act}"
+            return status
+        if self.ctx.now() >= self._deadline:
+            if self.on_timeout == Status.FAILURE:
+                return self.fail(f"no answer within {self.timeout_s:g} s")
+            self.feedback_message = f"no answer within {self.timeout_s:g} s: going on"
+            return self.on_timeout
+        return Status.RUNNING

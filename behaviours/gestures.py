@@ -1,0 +1,89 @@
+"""Pointing at a landmark and holding the gesture (``gesture/point`` out, ``gesture/state`` in).
+
+Defaults from the authors' supervisor (FACTS.md): the pointing is held 2.5 s.
+"""
+
+from __future__ import annotations
+
+import logging
+import uuid
+
+from py_trees.common import Status
+
+from behaviours.base import TaskBehaviour, TaskContext
+from guide_agent.messages import PointGesture
+from svp.errors import ScenarioError
+
+log = logging.getLogger(__name__)
+
+#: How long the arm holds the pointing (world seconds; the gesture peer scales it itself).
+POINT_HOLD_S = 2.5
+#: Slack on top of the hold before the gesture counts as lost (world seconds).
+GESTURE_MARGIN_S = 5.0
+
+
+class PointAt(TaskBehaviour):
+    """Point at the blackboard's ``landmark`` (its bounding-box centre, paper Fig. 2) and wait
+    until the gesture peer reports ``succeeded`` (after ``hold_s``). Fails on ``aborted`` or when
+    nothing is reported within ``hold_s + margin_s``."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        hold_s: float = POINT_HOLD_S,
+        margin_s: float = GESTURE_MARGIN_S,
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.hold_s = hold_s
+        self.margin_s = margin_s
+        self.gesture_id: str | None = None
+        self._deadline = 0.0
+        self._error: str | None = None
+
+    def initialise(self) -> None:
+        self.gesture_id, self._error = None, None
+        name: str | None = self.get("landmark")
+        if name is None:
+            self._error = "no landmark to point at"
+            return
+        try:
+            center = self.ctx.scenario.landmark(name).center
+        except ScenarioError as exc:
+            self._error = str(exc)
+            return
+        self.gesture_id = f"point-{uuid.uuid4().hex[:12]}"
+        gesture = PointGesture(
+            gesture_id=self.gesture_id,
+            landmark=name,
+            x=float(center[0]),
+            y=float(center[1]),
+            z=float(center[2]),
+            hold_s=self.hold_s,
+        )
+        self._deadline = self.ctx.now() + self.ctx.scaled(self.hold_s + self.margin_s)
+        self.ctx.bus.put(self.ctx.bus.keys.gesture_point, gesture)
+        self.feedback_message = f"pointing at {name}"
+
+    def update(self) -> Status:
+        if self._error is not None:
+            return self.fail(self._error)
+        assert self.gesture_id is not None
+        state = self.ctx.bus.gestures.get(self.gesture_id)
+        if state is not None and state.status == "succeeded":
+            self.feedback_message = "pointing held"
+            return Status.SUCCESS
+        if state is not None and state.status == "aborted":
+            return self.fail(f"pointing aborted: {state.detail or 'no detail'}")
+        if self.ctx.now() >= self._deadline:
+            return self.fail(
+                f"the pointing gesture did not finish within {self.hold_s + self.margin_s:g} s"
+            )
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.was_running(new_status):
+            # The gesture protocol has no cancel message: the arm drops after hold_s anyway.
+            log.info("pointing %s pre-empted", self.gesture_id)
+        self.gesture_id = None

@@ -1,0 +1,90 @@
+"""Moving the robot: NavGoal out, NavState in, NavCancel when pre-empted or timed out.
+
+This is the action-client pattern of py_trees_ros (send the goal in ``initialise``, watch its
+feedback in ``update``, cancel it in ``terminate`` when pre-empted) over this project's Zenoh
+navigation keys.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import uuid
+from collections.abc import Callable
+
+from py_trees.common import Status
+
+from behaviours.base import TaskBehaviour, TaskContext
+from guide_agent.messages import NavCancel, NavGoal
+from svp.models import Pose2
+
+log = logging.getLogger(__name__)
+
+#: Longest one navigation goal may take before it is cancelled (world seconds).
+NAV_TIMEOUT_S = 60.0
+
+Target = Callable[[TaskBehaviour], Pose2 | None]
+
+
+def robot_distance_m(behaviour: TaskBehaviour, target: Pose2 | None) -> float:
+    """Straight-line distance from the robot's last reported pose to ``target`` (inf if unknown)."""
+    nav = behaviour.ctx.bus.nav_state
+    if nav is None or target is None:
+        return math.inf
+    return math.hypot(nav.x - target.x, nav.y - target.y)
+
+
+class MoveTo(TaskBehaviour):
+    """Drive the robot to ``target(self)`` and wait until navigation reports ``succeeded``.
+
+    Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), or after
+    ``timeout_s``; either way it leaves the robot stopped (NavCancel on timeout/pre-emption).
+    """
+
+    def __init__(
+        self, name: str, *, ctx: TaskContext, target: Target, timeout_s: float = NAV_TIMEOUT_S
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.target = target
+        self.timeout_s = timeout_s
+        self.goal_id: str | None = None
+        self._deadline = 0.0
+
+    def initialise(self) -> None:
+        self.goal_id = None
+        pose = self.target(self)
+        if pose is None:
+            return
+        self.goal_id = f"goal-{uuid.uuid4().hex[:12]}"
+        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
+        goal = NavGoal(goal_id=self.goal_id, x=pose.x, y=pose.y, yaw=pose.yaw)
+        self.ctx.bus.put(self.ctx.bus.keys.nav_goal, goal)
+        self.feedback_message = f"driving to ({pose.x:.2f}, {pose.y:.2f})"
+        log.info("nav goal %s -> (%.2f, %.2f)", self.goal_id, pose.x, pose.y)
+
+    def update(self) -> Status:
+        if self.goal_id is None:
+            return self.fail("no pose to drive to")
+        nav = self.ctx.bus.nav_state
+        if nav is not None and nav.goal_id == self.goal_id:
+            if nav.status == "succeeded":
+                self.feedback_message = f"arrived at ({nav.x:.2f}, {nav.y:.2f})"
+                return Status.SUCCESS
+            if nav.status in ("aborted", "canceled"):
+                detail = f": {nav.detail}" if nav.detail else ""
+                return self.fail(f"navigation {nav.status}{detail}")
+        if self.ctx.now() >= self._deadline:
+            self._cancel("timed out")
+            return self.fail(f"the robot did not arrive within {self.timeout_s:g} s")
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.was_running(new_status):
+            self._cancel("pre-empted")
+
+    def _cancel(self, why: str) -> None:
+        if self.goal_id is None:
+            return
+        self.ctx.bus.put(self.ctx.bus.keys.nav_cancel, NavCancel(goal_id=self.goal_id))
+        log.info("nav goal %s cancelled (%s)", self.goal_id, why)
+        self.goal_id = None

@@ -1,0 +1,153 @@
+"""The visitor as perception reports it (``perception/human/{visitor_id}``, HumanState).
+
+Defaults follow the supervisor the authors drove their planner with (FACTS.md): perception is
+lost after 10 s without a HumanState.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+from py_trees.common import Status
+
+from behaviours.base import TaskBehaviour, TaskContext
+from guide_agent.messages import GuidanceRequest, HumanState
+from svp.models import Pose2
+
+log = logging.getLogger(__name__)
+
+#: No HumanState for this long (world seconds) and the visitor counts as lost (FACTS.md).
+PERCEPTION_LOST_S = 10.0
+
+
+class VisitorToBlackboard(TaskBehaviour):
+    """Copy the latest HumanState of the current request's visitor onto the blackboard, every
+    tick (the py-trees "topics to blackboard" idiom). Always succeeds."""
+
+    def update(self) -> Status:
+        request: GuidanceRequest | None = self.get("request")
+        if request is None:
+            self.feedback_message = "no visitor"
+            return Status.SUCCESS
+        seen = self.ctx.bus.human(request.visitor_id)
+        if seen is not None:
+            self.bb.set("visitor", seen[0])
+            self.bb.set("visitor_seen_at", seen[1])
+            self.feedback_message = f"visitor at ({seen[0].x:.2f}, {seen[0].y:.2f})"
+        return Status.SUCCESS
+
+
+def visitor_age_s(behaviour: TaskBehaviour) -> float:
+    """Wall seconds since the visitor was last perceived (infinite if never)."""
+    seen_at: float | None = behaviour.get("visitor_seen_at")
+    return math.inf if seen_at is None else behaviour.ctx.now() - seen_at
+
+
+class WaitForVisitor(TaskBehaviour):
+    """Wait until both the visitor and the robot are located (a fresh HumanState and a NavState),
+    at most ``timeout_s`` world seconds; planning needs both positions."""
+
+    def __init__(
+        self, name: str, *, ctx: TaskContext, timeout_s: float = PERCEPTION_LOST_S
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.timeout_s = timeout_s
+        self._deadline = 0.0
+
+    def initialise(self) -> None:
+        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
+
+    def update(self) -> Status:
+        fresh_visitor = visitor_age_s(self) <= self.ctx.scaled(self.timeout_s)
+        robot_at = self.ctx.bus.nav_state_at
+        fresh_robot = robot_at is not None and (
+            self.ctx.now() - robot_at <= self.ctx.scaled(self.timeout_s)
+        )
+        if fresh_visitor and fresh_robot:
+            self.feedback_message = "visitor and robot located"
+            return Status.SUCCESS
+        if self.ctx.now() >= self._deadline:
+            request: GuidanceRequest | None = self.get("request")
+            who = request.visitor_id if request else "?"
+            missing = "the visitor " + who if not fresh_visitor else "the robot's navigation"
+            return self.fail(f"{missing} not perceived for {self.timeout_s:g} s")
+        self.feedback_message = "waiting for perception"
+        return Status.RUNNING
+
+
+class VisitorFollows(TaskBehaviour):
+    """Watch the visitor walk to the placement the plan gave them (``plan.visitor``).
+
+    Fails (retryable: re-planning from where both are may help) when the visitor is lost by
+    perception, walks away (``wander_m`` farther from the target than their closest approach),
+    or makes less than ``progress_m`` of progress in ``stall_s``. With ``until_arrived`` it
+    succeeds once the visitor is within ``tolerance_m`` of the target (at most ``timeout_s``);
+    without, it only watches (never succeeds) and is meant to run beside the robot's motion.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        until_arrived: bool,
+        tolerance_m: float = 0.6,
+        progress_m: float = 0.3,
+        stall_s: float = 6.0,
+        wander_m: float = 2.0,
+        timeout_s: float = 60.0,
+        lost_s: float = PERCEPTION_LOST_S,
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.until_arrived = until_arrived
+        self.tolerance_m = tolerance_m
+        self.progress_m = progress_m
+        self.stall_s = stall_s
+        self.wander_m = wander_m
+        self.timeout_s = timeout_s
+        self.lost_s = lost_s
+        self._best_m = math.inf  # closest approach to the target so far
+        self._anchor_m = math.inf  # distance at the last real progress
+        self._best_at = 0.0  # when that progress was made
+        self._deadline = 0.0
+
+    def initialise(self) -> None:
+        now = self.ctx.now()
+        self._best_m = math.inf
+        self._anchor_m = math.inf
+        self._best_at = now
+        self._deadline = now + self.ctx.scaled(self.timeout_s)
+
+    def update(self) -> Status:
+        plan = self.get("plan")
+        target: Pose2 | None = plan.visitor if plan is not None else None
+        visitor: HumanState | None = self.get("visitor")
+        if target is None:
+            return self.fail("no placement for the visitor")
+        now = self.ctx.now()
+        if visitor is None or visitor_age_s(self) > self.ctx.scaled(self.lost_s):
+            return self.fail(f"lost sight of the visitor for {self.lost_s:g} s", retryable=True)
+        distance_m = math.hypot(visitor.x - target.x, visitor.y - target.y)
+        arrived = distance_m <= self.tolerance_m
+        self._best_m = min(self._best_m, distance_m)
+        if distance_m < self._anchor_m - self.progress_m or arrived:
+            self._anchor_m, self._best_at = distance_m, now  # real progress
+        self.feedback_message = f"visitor {distance_m:.2f} m from their placement"
+        if arrived and self.until_arrived:
+            return Status.SUCCESS
+        if distance_m > self._best_m + self.wander_m:
+            return self.fail(
+                f"the visitor walked away ({distance_m:.1f} m from their placement)", retryable=True
+            )
+        if not arrived and now - self._best_at > self.ctx.scaled(self.stall_s):
+            return self.fail(
+                f"the visitor stopped following ({distance_m:.1f} m from their placement)",
+                retryable=True,
+            )
+        if self.until_arrived and now >= self._deadline:
+            return self.fail(
+                f"the visitor did not reach their placement within {self.timeout_s:g} s",
+                retryable=True,
+            )
+        return Status.RUNNING

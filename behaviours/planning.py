@@ -1,0 +1,130 @@
+"""The SVP behaviour: plan shared placements without blocking the tick.
+
+The planner may take about a second, so :class:`PlanPlacement` submits it to a
+``concurrent.futures`` worker in ``initialise`` and polls the future in ``update``; the tree keeps
+ticking meanwhile. Pre-emption cancels the future (a plan already computing is left to finish
+and its result is discarded).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from concurrent.futures import Future
+
+from py_trees.common import Status
+
+from behaviours.base import TaskBehaviour, TaskContext
+from guide_agent.messages import GuidanceRequest, HumanState
+from svp.errors import SvpError
+from svp.models import PlanRequest, PlanResult, VisitorModel
+
+log = logging.getLogger(__name__)
+
+#: Longest a plan may take (wall seconds, not scaled: it is computation, not the world's time).
+PLAN_TIMEOUT_S = 10.0
+
+
+def visitor_model_from(human: HumanState | None) -> VisitorModel:
+    """The planner's visitor model from what perception says (defaults where it says nothing);
+    values outside the model's bounds are clamped rather than failing the task."""
+    fields: dict[str, float] = {}
+    if human is not None and human.eye_height_m is not None:
+        fields["eye_height_m"] = min(max(human.eye_height_m, 0.31), 2.49)
+    if human is not None and human.speed_mps is not None and human.speed_mps > 0.05:
+        fields["speed_mps"] = min(human.speed_mps, 5.0)
+    return VisitorModel.model_validate(fields)
+
+
+class PlanPlacement(TaskBehaviour):
+    """Ask the planner for the robot's and the visitor's placements from where both are now.
+
+    Writes ``plan`` (and ``landmark``/``route``) on success. Fails, not retryable, on a planner
+    error, a timeout or ``no_solution``, with the reason on the blackboard. Landmarks listed in
+    ``excluded`` are left out of the request (fallback after the visitor did not see them).
+    """
+
+    def __init__(self, name: str, *, ctx: TaskContext, timeout_s: float = PLAN_TIMEOUT_S) -> None:
+        super().__init__(name, ctx=ctx)
+        self.timeout_s = timeout_s
+        self._future: Future[PlanResult] | None = None
+        self._deadline = 0.0
+        self._error: str | None = None
+
+    def initialise(self) -> None:
+        self._future, self._error = None, None
+        try:
+            plan_request = self._request()
+        except (SvpError, ValueError) as exc:
+            self._error = f"cannot plan: {str(exc).splitlines()[0]}"
+            return
+        self._deadline = self.ctx.now() + self.timeout_s
+        self._future = self.ctx.executor.submit(self.ctx.planner.plan, plan_request)
+        self.feedback_message = "planning"
+        log.info(
+            "planning: guide (%.2f, %.2f) visitor (%.2f, %.2f) %d landmark(s)",
+            plan_request.guide.x,
+            plan_request.guide.y,
+            plan_request.visitor.x,
+            plan_request.visitor.y,
+            len(plan_request.landmarks),
+        )
+
+    def _request(self) -> PlanRequest:
+        request: GuidanceRequest = self.bb.get("request")
+        visitor: HumanState | None = self.get("visitor")
+        nav = self.ctx.bus.nav_state
+        if visitor is None or nav is None:
+            raise ValueError("the visitor's or the robot's position is unknown")
+        plan_request = self.ctx.planner.request_for(
+            request.destination,
+            guide_xy=(nav.x, nav.y),
+            visitor_xy=(visitor.x, visitor.y),
+            visitor_model=visitor_model_from(visitor),
+            guide_model=self.ctx.guide_model,
+            params=self.ctx.params,
+        )
+        excluded: list[str] = self.get("excluded") or []
+        if excluded:
+            kept = [lm for lm in plan_request.landmarks if lm.name not in excluded]
+            if not kept:
+                raise ValueError(f"no landmark left to point at (tried {', '.join(excluded)})")
+            plan_request = plan_request.model_copy(update={"landmarks": kept})
+        return plan_request
+
+    def update(self) -> Status:
+        if self._error is not None:
+            return self.fail(self._error)
+        assert self._future is not None
+        if not self._future.done():
+            if self.ctx.now() >= self._deadline:
+                self._future.cancel()
+                return self.fail(f"the planner took longer than {self.timeout_s:g} s")
+            return Status.RUNNING
+        try:
+            result = self._future.result()
+        except Exception as exc:  # any planner bug ends the task, never the agent
+            log.warning("planner failed: %s: %s", type(exc).__name__, exc)
+            return self.fail(
+                f"the planner failed: {str(exc).splitlines()[0] or type(exc).__name__}"
+            )
+        if result.status != "ok" or result.guide is None or result.visitor is None:
+            return self.fail(f"no placement found: {result.reason or 'no solution'}")
+        if not all(math.isfinite(v) for v in (result.guide.x, result.guide.y)):
+            return self.fail("the planner returned a non-finite placement")
+        self.bb.set("plan", result)
+        self.bb.set("landmark", result.landmark)
+        self.bb.set("route", result.route)
+        self.feedback_message = (
+            f"point at {result.landmark} from guide ({result.guide.x:.2f}, {result.guide.y:.2f}), "
+            f"visitor ({result.visitor.x:.2f}, {result.visitor.y:.2f}), "
+            f"guiding={result.guiding}, {result.planning_time_s:.3f} s"
+        )
+        log.info("plan: %s", self.feedback_message)
+        return Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if self.was_running(new_status) and self._future is not None:
+            self._future.cancel()
+            log.info("planning pre-empted: result will be discarded")
+        self._future = None

@@ -1,0 +1,233 @@
+"""The task's own bookkeeping: requests in, results out, conditions, waits and re-planning."""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Callable
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.base import TASK_KEYS, TaskBehaviour, TaskContext
+from guide_agent.messages import GuidanceRequest, Outcome, TaskResult
+from svp.models import PlanResult
+
+log = logging.getLogger(__name__)
+
+
+class RequestQueue:
+    """Requests accepted while the robot is busy, served in arrival order.
+
+    Policy (documented in INTERFACES terms): at most ``capacity`` requests wait beside the one in
+    service; one more is rejected as ``busy`` by the agent at once. Nothing is ever dropped
+    silently: every request either waits here or gets its TaskResult.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._items: deque[GuidanceRequest] = deque()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def full(self) -> bool:
+        return len(self._items) >= self.capacity
+
+    def push(self, request: GuidanceRequest) -> None:
+        if self.full():
+            raise OverflowError("request queue is full")
+        self._items.append(request)
+
+    def pop(self) -> GuidanceRequest | None:
+        return self._items.popleft() if self._items else None
+
+    def drain(self) -> list[GuidanceRequest]:
+        items = list(self._items)
+        self._items.clear()
+        return items
+
+
+class TakeRequest(TaskBehaviour):
+    """Wait (RUNNING, phase ``idle``) for the next queued request; then clear the previous task's
+    data, put the request on the blackboard and succeed (phase ``received``)."""
+
+    def __init__(self, name: str, *, ctx: TaskContext, queue: RequestQueue) -> None:
+        super().__init__(name, ctx=ctx)
+        self.queue = queue
+
+    def initialise(self) -> None:
+        for key in TASK_KEYS:
+            self.bb.set(key, None)
+        self.bb.set("phase", "idle")
+        self.bb.set("phase_detail", "waiting for a request")
+
+    def update(self) -> Status:
+        request = self.queue.pop()
+        if request is None:
+            self.feedback_message = "waiting for a request"
+            return Status.RUNNING
+        self.bb.set("request", request)
+        self.bb.set("tried", [])
+        self.bb.set("excluded", [])
+        self.bb.set("replans", 0)
+        self.bb.set("retryable", False)
+        self.bb.set("phase", "received")
+        self.bb.set("phase_detail", f"{request.visitor_id} asks for {request.destination}")
+        self.feedback_message = f"serving {request.request_id}: {request.destination}"
+        log.info(
+            "task %s: %s asks for %s", request.request_id, request.visitor_id, request.destination
+        )
+        return Status.SUCCESS
+
+
+class Check(TaskBehaviour):
+    """A condition on the blackboard: SUCCESS when ``predicate(self)`` holds, else FAILURE.
+    ``because`` explains the result in the tree's feedback (why a step is skipped)."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        predicate: Callable[[TaskBehaviour], bool],
+        because: str = "",
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.predicate = predicate
+        self.because = because
+
+    def update(self) -> Status:
+        held = self.predicate(self)
+        answer = "yes" if held else "no"
+        self.feedback_message = f"{self.because}: {answer}" if self.because else answer
+        return Status.SUCCESS if held else Status.FAILURE
+
+
+class Wait(TaskBehaviour):
+    """Let ``duration_s`` world seconds pass (scaled), e.g. for the visitor to look."""
+
+    def __init__(self, name: str, *, ctx: TaskContext, duration_s: float) -> None:
+        super().__init__(name, ctx=ctx)
+        self.duration_s = duration_s
+        self._until = 0.0
+
+    def initialise(self) -> None:
+        self._until = self.ctx.now() + self.ctx.scaled(self.duration_s)
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.ctx.now() >= self._until else Status.RUNNING
+
+
+class MarkTried(TaskBehaviour):
+    """The visitor did not see the current landmark: remember it so fallbacks avoid it."""
+
+    def update(self) -> Status:
+        landmark: str | None = self.get("landmark")
+        tried: list[str] = list(self.get("tried") or [])
+        if landmark is not None and landmark not in tried:
+            tried.append(landmark)
+        self.bb.set("tried", tried)
+        self.bb.set("excluded", list(tried))
+        self.feedback_message = f"not seen: {', '.join(tried)}"
+        return Status.SUCCESS
+
+
+class RecordSeen(TaskBehaviour):
+    """The visitor confirmed seeing the current landmark: it is the one the directions use."""
+
+    def update(self) -> Status:
+        self.bb.set("seen", self.get("landmark"))
+        self.feedback_message = f"seen: {self.get('landmark')}"
+        return Status.SUCCESS
+
+
+class ChooseVisibleFallback(TaskBehaviour):
+    """Pick another landmark visible from both placements (the plan's ``visible_landmarks``) that
+    one of the destination's routes is based on and that was not tried yet."""
+
+    def update(self) -> Status:
+        plan: PlanResult | None = self.get("plan")
+        request: GuidanceRequest = self.bb.get("request")
+        tried: list[str] = self.get("tried") or []
+        if plan is None:
+            return self.fail("no plan to fall back on")
+        routes = self.ctx.scenario.destination(request.destination).routes
+        by_landmark = {r.landmark: r for r in reversed(routes)}  # first route of each landmark
+        for name in plan.visible_landmarks:
+            if name in by_landmark and name not in tried:
+                self.bb.set("landmark", name)
+                self.bb.set("route", by_landmark[name].name)
+                self.feedback_message = f"falling back to {name}"
+                log.info("fallback landmark: %s", name)
+                return Status.SUCCESS
+        return self.fail("no other landmark of the destination is visible from here")
+
+
+class Replan(py_trees.decorators.Decorator):
+    """Run the child again (it re-plans from where both are) when it fails in a way re-planning
+    may cure (``retryable`` on the blackboard: the visitor stopped following, walked away, was
+    lost), at most ``max_replans`` times; any other failure, or one too many, is final."""
+
+    def __init__(
+        self, name: str, *, child: py_trees.behaviour.Behaviour, ctx: TaskContext, max_replans: int
+    ) -> None:
+        super().__init__(name=name, child=child)
+        self.max_replans = max_replans
+        self.bb = self.attach_blackboard_client(name=name, namespace=ctx.namespace)
+        for key in ("failure", "retryable", "replans", "phase_detail"):
+            self.bb.register_key(key=key, access=py_trees.common.Access.WRITE)
+
+    def update(self) -> Status:
+        if self.decorated.status != Status.FAILURE:
+            return self.decorated.status
+        failure = self.bb.get("failure") if self.bb.exists("failure") else None
+        retryable = bool(self.bb.get("retryable")) if self.bb.exists("retryable") else False
+        replans = int(self.bb.get("replans") or 0) if self.bb.exists("replans") else 0
+        if not retryable:
+            self.feedback_message = f"failed: {failure}"
+            return Status.FAILURE
+        if replans >= self.max_replans:
+            self.bb.set("failure", f"{failure}; gave up after {replans} re-plan(s)")
+            self.bb.set("retryable", False)
+            self.feedback_message = f"gave up: {failure}"
+            return Status.FAILURE
+        self.bb.set("replans", replans + 1)
+        self.bb.set("retryable", False)
+        self.feedback_message = f"re-planning ({replans + 1}/{self.max_replans}): {failure}"
+        log.info("%s", self.feedback_message)
+        return Status.RUNNING
+
+
+class FinishTask(TaskBehaviour):
+    """Publish the one TaskResult of the current request (through the context's ``report``,
+    which enforces exactly-once) and mark the phase ``done``."""
+
+    def __init__(self, name: str, *, ctx: TaskContext, outcome: Outcome) -> None:
+        super().__init__(name, ctx=ctx)
+        self.outcome = outcome
+
+    def update(self) -> Status:
+        request: GuidanceRequest | None = self.get("request")
+        if request is None:
+            return self.fail("no request to finish")
+        plan: PlanResult | None = self.get("plan")
+        if self.outcome == "succeeded":
+            reason = None
+            landmark = self.get("seen")
+        else:
+            reason = self.get("failure") or "the task could not be completed"
+            landmark = None
+        result = TaskResult(
+            request_id=request.request_id,
+            outcome=self.outcome,
+            reason=reason,
+            landmark=landmark,
+            guide=plan.guide if plan is not None else None,
+            visitor=plan.visitor if plan is not None else None,
+        )
+        self.ctx.report(result)
+        self.bb.set("phase", "done")
+        self.bb.set("phase_detail", f"{self.outcome}{': ' + reason if reason else ''}")
+        self.feedback_message = self.outcome if reason is None else f"{self.outcome}: {reason}"
+        return Status.SUCCESS

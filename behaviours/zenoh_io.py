@@ -1,0 +1,163 @@
+"""Zenoh plumbing for behaviours: subscriptions polled from the tick thread, typed publishing.
+
+Behaviours never block a tick, so nothing here waits: every subscription uses a bounded Zenoh
+channel (``RingChannel`` where only the latest samples matter, ``FifoChannel`` where none may be
+lost) and :meth:`Inbox.drain` empties it with ``try_recv``. Malformed payloads are decoded by
+:func:`guide_agent.transport.decode`, which logs one line and drops them.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+import zenoh
+from pydantic import BaseModel
+
+from guide_agent.keys import Keys
+from guide_agent.messages import (
+    GestureState,
+    GuidanceRequest,
+    HumanState,
+    Message,
+    NavState,
+    VisitorAnswer,
+)
+from guide_agent.transport import decode
+
+log = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=BaseModel)
+
+#: Capacity of the ring buffers of latest-value keys (10 Hz streams polled at >= 10 Hz).
+RING_CAPACITY = 64
+#: Capacity of the FIFO of guidance requests; a burst beyond it waits in Zenoh's own buffers.
+REQUEST_FIFO_CAPACITY = 1024
+
+
+class Inbox(Generic[M]):
+    """One subscription whose samples the tick thread pulls with :meth:`drain`."""
+
+    def __init__(
+        self, session: zenoh.Session, key: str, model: type[M], *, ring: bool = True
+    ) -> None:
+        self.key = key
+        self.model = model
+        handler: (
+            zenoh.handlers.RingChannel[zenoh.Sample] | zenoh.handlers.FifoChannel[zenoh.Sample]
+        ) = (
+            zenoh.handlers.RingChannel(RING_CAPACITY)
+            if ring
+            else zenoh.handlers.FifoChannel(REQUEST_FIFO_CAPACITY)
+        )
+        self._sub = session.declare_subscriber(key, handler)
+        self.dropped = 0
+
+    def drain(self, limit: int = 10_000) -> list[M]:
+        """Every sample received since the last call, decoded; malformed ones are dropped."""
+        out: list[M] = []
+        for _ in range(limit):
+            sample = self._sub.try_recv()
+            if sample is None:
+                break
+            msg = decode(self.model, sample.payload.to_bytes(), key=str(sample.key_expr))
+            if msg is None:
+                self.dropped += 1
+            else:
+                out.append(msg)
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+@dataclass
+class TimedAnswer:
+    """A visitor answer and the order it arrived in (so a question only sees later answers)."""
+
+    seq: int
+    answer: VisitorAnswer
+
+
+class Bus:
+    """What the agent hears and says over Zenoh, refreshed once per tick by :meth:`poll`.
+
+    Behaviours read the latest navigation state, human states, gesture states and answers from
+    here and publish through :meth:`put`. ``clock`` is monotonic seconds.
+    """
+
+    def __init__(
+        self, *, session: zenoh.Session, keys: Keys, clock: Callable[[], float] = time.monotonic
+    ) -> None:
+        self.session = session
+        self.keys = keys
+        self.clock = clock
+        self.nav_state: NavState | None = None
+        self.nav_state_at: float | None = None
+        self.humans: dict[str, tuple[HumanState, float]] = {}
+        self.gestures: dict[str, GestureState] = {}
+        self.answers: deque[TimedAnswer] = deque(maxlen=256)
+        self._next_seq = 0
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._inboxes: list[Inbox[BaseModel]] = []
+        self._nav: Inbox[NavState] | None = None
+        self._humans: Inbox[HumanState] | None = None
+        self._gestures: Inbox[GestureState] | None = None
+        self._answers: Inbox[VisitorAnswer] | None = None
+        self.requests: Inbox[GuidanceRequest] | None = None
+
+    def open(self) -> None:
+        """Declare the subscriptions (the house's ``setup`` step for the whole agent)."""
+        s, k = self.session, self.keys
+        self._nav = Inbox(s, k.nav_state, NavState)
+        self._humans = Inbox(s, k.humans, HumanState)
+        self._gestures = Inbox(s, k.gesture_state, GestureState)
+        self._answers = Inbox(s, k.dialogue_answer, VisitorAnswer)
+        self.requests = Inbox(s, k.dialogue_request, GuidanceRequest, ring=False)
+        self._inboxes = [self._nav, self._humans, self._gestures, self._answers, self.requests]  # type: ignore[list-item]
+
+    def poll(self) -> None:
+        """Pull everything that arrived since the last tick into the latest-value caches."""
+        if self._nav is None or self._humans is None or self._gestures is None:
+            raise RuntimeError("Bus.poll() before Bus.open()")
+        assert self._answers is not None
+        now = self.clock()
+        for nav in self._nav.drain():
+            self.nav_state, self.nav_state_at = nav, now
+        for human in self._humans.drain():
+            self.humans[human.visitor_id] = (human, now)
+        for gesture in self._gestures.drain():
+            self.gestures[gesture.gesture_id] = gesture
+        if len(self.gestures) > 256:  # old gestures are never asked about again
+            for gid in list(self.gestures)[: len(self.gestures) - 256]:
+                del self.gestures[gid]
+        for answer in self._answers.drain():
+            self.answers.append(TimedAnswer(seq=self._next_seq, answer=answer))
+            self._next_seq += 1
+
+    def next_answer_seq(self) -> int:
+        """Sequence number the next answer will get: a question asked now waits for >= this."""
+        return self._next_seq
+
+    def human(self, visitor_id: str) -> tuple[HumanState, float] | None:
+        return self.humans.get(visitor_id)
+
+    def put(self, key: str, message: Message) -> None:
+        """Publish one message as JSON (a declared publisher per key, reused)."""
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON)
+            self._publishers[key] = pub
+        pub.put(message.to_bytes())
+
+    def close(self) -> None:
+        for inbox in self._inboxes:
+            inbox.close()
+        self._inboxes.clear()
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._publishers.clear()
