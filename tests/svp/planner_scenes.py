@@ -1,16 +1,12 @@
-"""Builders for the planner's tests: hand-made search problems and small scenario folders.
+"""Hand-made search problems for the planner's tests (scenes with meshes: tests/svp/scenes.py).
 
 Problems are plain arrays (a free mask, path lengths by an independent Dijkstra, visibility
-scores chosen per cell) so the searches can be tested without the grids; scenario folders are
-real meshes (boxes with named nodes, z up) written as GLB beside a scenario.toml.
+scores chosen per cell) so the searches can be tested without building any grid.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
-import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -78,69 +74,3 @@ def make_problem(
         visitor_model=visitor_model or VisitorModel(),
         params=params or PlannerParams(resolution_m=resolution_m),
     )
-
-
-# --- scenario folders ----------------------------------------------------------------------
-
-
-def box(
-    name: str, lo: tuple[float, float, float], hi: tuple[float, float, float]
-) -> tuple[str, trimesh.Trimesh]:
-    """An axis-aligned box between two corners, with its node name."""
-    lo_a, hi_a = np.asarray(lo, float), np.asarray(hi, float)
-    m = trimesh.creation.box(extents=hi_a - lo_a)
-    m.apply_translation((lo_a + hi_a) / 2.0)
-    return name, m
-
-
-def write_scenario(
-    root: Path,
-    *,
-    name: str,
-    parts: list[tuple[str, trimesh.Trimesh]],
-    landmarks: dict[str, list[str]],
-    destinations: list[dict[str, object]],
-    resolution_m: float = 0.4,
-    eye_heights_m: tuple[float, ...] = (1.1, 1.5, 1.9),
-    base: tuple[float, float] = (0.0, 0.0),
-) -> Path:
-    """Write a scenario folder (GLB, z up) and return its path."""
-    root.mkdir(parents=True, exist_ok=True)
-    scene = trimesh.Scene()
-    for node, mesh in parts:
-        scene.add_geometry(mesh, node_name=node, geom_name=node)
-    scene.export(root / "scene.glb")
-    lines = [
-        f'name = "{name}"',
-        'mesh = "scene.glb"',
-        'up = "z"',
-        "floor_z = 0.0",
-        "[grid]",
-        f"resolution_m = {resolution_m}",
-        f"eye_heights_m = [{', '.join(str(h) for h in eye_heights_m)}]",
-        "[guide]",
-        f"base = [{base[0]}, {base[1]}]",
-    ]
-    for lm, nodes in landmarks.items():
-        lines += ["[[landmarks]]", f'name = "{lm}"', f"nodes = {nodes!r}".replace("'", '"')]
-    for dest in destinations:
-        pos = dest["position"]
-        assert isinstance(pos, tuple | list)
-        lines += [
-            "[[destinations]]",
-            f'name = "{dest["name"]}"',
-            f"position = [{pos[0]}, {pos[1]}]",
-        ]
-        routes = dest["routes"]
-        assert isinstance(routes, list)
-        for r in routes:
-            lines += ["[[destinations.routes]]"]
-            for key, value in r.items():
-                if isinstance(value, str):
-                    lines.append(f'{key} = "{value}"')
-                elif isinstance(value, tuple | list):
-                    lines.append(f"{key} = [{value[0]}, {value[1]}]")
-                else:
-                    lines.append(f"{key} = {value}")
-    (root / "scenario.toml").write_text("\n".join(lines) + "\n")
-    return root

@@ -1,0 +1,197 @@
+"""Eq. (1) and the geometric constraints, on small arrays built by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from svp.constraints import (
+    bodies_clear,
+    elevation_rad,
+    ring_for,
+    ring_offsets,
+    segment_hits_cylinder,
+)
+from svp.cost import CostWeights, eq1_cost, triangle_angles
+from svp.models import GuideModel, PlannerParams, VisitorModel
+
+
+def weights(**kw: float) -> CostWeights:
+    params = PlannerParams(**{k: v for k, v in kw.items() if k in PlannerParams.model_fields})
+    visitor = VisitorModel(**{k: v for k, v in kw.items() if k in ("urgency", "speed_mps")})
+    return CostWeights.from_models(params=params, guide=GuideModel(), visitor=visitor)
+
+
+def cost(w: CostWeights, **kw: object) -> dict[str, float]:
+    args: dict[str, object] = dict(
+        d_guide_m=np.array([2.0]),
+        d_visitor_m=np.array([1.0]),
+        d_destination_m=np.array([8.0]),
+        d_return_m=np.array([2.0]),
+        route_duration_s=np.array([5.0]),
+        route_complexity=np.array([2.0]),
+        visitor_score=np.array([2.0]),
+        guide_eye=np.array([[0.0, 0.0, 1.25]]),
+        visitor_eye=np.array([[-0.75, 0.0, 1.6]]),
+        landmark_center=np.array([[5.0, 1.0, 2.0]]),
+    )
+    args.update(kw)
+    terms = eq1_cost(w=w, **args)  # type: ignore[arg-type]
+    return {"cost": float(terms.cost[0]), **terms.at(0)}
+
+
+def test_triangle_angles_sum_to_pi_and_match_a_right_triangle() -> None:
+    g = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 1.5]])
+    v = np.array([[1.0, 0.0, 0.0], [-0.5, 0.2, 1.6]])
+    lm = np.array([[0.0, 1.0, 0.0], [6.0, -3.0, 2.5]])
+    a1, a2, a3 = triangle_angles(g, v, lm)
+    assert np.allclose(a1 + a2 + a3, math.pi)
+    # first triangle: right angle at the guide, 45 deg at the landmark and the visitor
+    assert a3[0] == pytest.approx(math.pi / 2)
+    assert a1[0] == pytest.approx(math.pi / 4)
+    assert a2[0] == pytest.approx(math.pi / 4)
+
+
+def test_terms_follow_eq1() -> None:
+    w = weights()
+    t = cost(w)
+    assert t["t_guide_s"] == pytest.approx(max(2.0 / 0.8, 1.0 / 0.8))
+    assert t["t_destination_s"] == pytest.approx(8.0 / 0.8)
+    assert t["t_return_s"] == pytest.approx(2.0 / 0.8)
+    assert t["t_complexity_s"] == pytest.approx(2.0)
+    assert t["guiding_penalty_s"] == pytest.approx(10.0)  # the visitor walks 1 m >= 0.4 m
+    assert t["visibility_deficit"] == 0.0  # score 2 is above the desired 1
+    kv, kg = 1.0 * (0.5 + 0.5), 1.0
+    base = (
+        (t["t_guide_s"] + 5.0 + 2.0) * (kv + kg)
+        + t["t_destination_s"] * kv
+        + t["t_return_s"] * kg
+        + 10.0
+        + 1.0
+    )
+    factor = t["a1_rad"] * 1.0 + t["a2_rad"] * 1.0 + t["a3_rad"] * 0.2
+    assert t["angle_factor"] == pytest.approx(factor)
+    assert t["cost"] == pytest.approx(base * factor)
+
+
+def test_guiding_penalty_only_when_the_visitor_walks_far_enough() -> None:
+    w = weights()
+    near = cost(w, d_visitor_m=np.array([0.39]))
+    far = cost(w, d_visitor_m=np.array([0.41]))
+    assert near["guiding_penalty_s"] == 0.0 and far["guiding_penalty_s"] == 10.0
+    assert far["cost"] > near["cost"] + 9.0
+
+
+def test_a_barely_seen_landmark_costs_more_than_a_well_seen_one() -> None:
+    w = weights()
+    barely = cost(w, visitor_score=np.array([0.5]))
+    well = cost(w, visitor_score=np.array([1.5]))
+    assert barely["visibility_deficit"] == pytest.approx(0.5)
+    assert barely["cost"] - well["cost"] == pytest.approx(5.0 * 0.5 * well["angle_factor"])
+
+
+def test_urgency_weighs_the_visitor_durations() -> None:
+    relaxed = cost(weights(urgency=0.0))
+    hurried = cost(weights(urgency=1.0))
+    assert hurried["cost"] > relaxed["cost"]
+    # the terms are the same durations, only their weight changed
+    assert hurried["t_destination_s"] == relaxed["t_destination_s"]
+
+
+def test_aligned_placement_beats_a_side_by_side_one() -> None:
+    """The guide in front of the visitor, both facing the landmark: small a1 and a2."""
+    w = weights()
+    aligned = cost(
+        w, visitor_eye=np.array([[-0.75, 0.0, 1.6]]), landmark_center=np.array([[8.0, 0.0, 2.0]])
+    )
+    side = cost(
+        w, visitor_eye=np.array([[0.0, 0.75, 1.6]]), landmark_center=np.array([[8.0, 0.0, 2.0]])
+    )
+    assert aligned["a2_rad"] < side["a2_rad"]
+    assert aligned["cost"] < side["cost"]
+
+
+def test_equal_angle_weights_are_refused() -> None:
+    with pytest.raises(ValueError, match="must not all be equal"):
+        PlannerParams(k_a1=1.0, k_a2=1.0, k_a3=1.0)
+
+
+# --- constraints ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("res", [0.2, 0.4, 0.8])
+def test_ring_offsets_meet_the_interaction_distance(res: float) -> None:
+    params = PlannerParams()
+    ring = ring_for(params, GuideModel(), VisitorModel(), res)
+    assert ring.size > 0
+    d = np.hypot(ring.offsets[:, 0], ring.offsets[:, 1]) * res
+    assert np.allclose(d, ring.distances_m)
+    assert np.all((d - 0.75) ** 2 < (0.75 * 0.2) ** 2)
+    assert np.all(d >= 0.7)
+    angles = np.arctan2(ring.offsets[:, 0], ring.offsets[:, 1])
+    assert np.all(np.diff(angles) >= 0)  # sorted around the guide
+    # every cell at an allowed distance is in the ring
+    n = 6
+    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
+    dd = np.hypot(dy, dx) * res
+    allowed = ((dd - 0.75) ** 2 < 0.15**2) & (dd >= 0.7)
+    assert int(allowed.sum()) == ring.size
+
+
+def test_ring_at_the_paper_resolution_is_the_four_side_cells() -> None:
+    ring = ring_offsets(
+        resolution_m=0.8, interaction_distance_m=0.75, tolerance=0.2, min_distance_m=0.7
+    )
+    assert sorted(map(tuple, ring.offsets.tolist())) == [(-1, 0), (0, -1), (0, 1), (1, 0)]
+
+
+def test_segment_cylinder_cases() -> None:
+    start = np.array(
+        [
+            [-2.0, 0.0, 1.2],  # straight through the axis, below the top: hits
+            [-2.0, 0.0, 1.6],  # passes far above the top: misses
+            [-2.0, 1.0, 1.6],  # passes beside: misses
+            [-2.0, 0.0, 1.6],  # ends before the cylinder: misses
+            [-2.0, 0.2, 1.0],  # grazes inside the radius, below the top: hits
+        ]
+    )
+    end = np.array(
+        [
+            [2.0, 0.0, 1.2],
+            [2.0, 0.0, 5.0],
+            [2.0, 1.0, 1.6],
+            [-1.0, 0.0, 1.6],
+            [2.0, 0.2, 1.0],
+        ]
+    )
+    axis = np.zeros((5, 2))
+    hit = segment_hits_cylinder(
+        start=start, end=end, axis_xy=axis, radius_m=0.3, bottom_z=0.0, top_z=1.4
+    )
+    assert hit.tolist() == [True, False, False, False, True]
+
+
+def test_the_guide_hides_a_low_landmark_but_not_a_high_one() -> None:
+    guide_eye = np.array([[0.0, 0.0, 1.25], [0.0, 0.0, 1.25]])
+    visitor_eye = np.array([[-0.75, 0.0, 1.6], [-0.75, 0.0, 1.6]])
+    landmarks = np.array([[3.0, 0.0, 0.3], [6.0, 0.0, 4.0]])
+    clear = bodies_clear(
+        guide_eye=guide_eye,
+        visitor_eye=visitor_eye,
+        landmark_center=landmarks,
+        floor_z=0.0,
+        guide=GuideModel(),
+        visitor=VisitorModel(),
+        head_clearance_m=0.15,
+    )
+    assert clear.tolist() == [False, True]
+
+
+def test_elevation() -> None:
+    e = elevation_rad(
+        np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 2.0], [0.0, 0.0, 3.0]])
+    )
+    assert e[0] == pytest.approx(math.pi / 4)
+    assert e[1] == pytest.approx(math.pi / 2)

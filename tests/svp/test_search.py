@@ -1,0 +1,268 @@
+"""The searches on hand-made grids: exhaustive = a slow scalar reference; propagation <= it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from svp.models import GuideModel, PlannerParams, VisitorModel
+from svp.search import Problem, evaluate, exhaustive, propagation
+from tests.svp.planner_scenes import make_problem
+
+
+def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | None]:
+    """min over (guide cell, visitor cell, landmark) of eq. (1), one tuple at a time.
+
+    Written from the paper, independently of svp.search/svp.cost: bodies are tested by
+    sampling points along each sight line.
+    """
+    res = p.resolution_m
+    ny, nx = p.shape
+    gm, vm, pr = p.guide_model, p.visitor_model, p.params
+    kv, kg = pr.k_visitor * (0.5 + vm.urgency), pr.k_guide
+    best, arg = math.inf, None
+    t = np.linspace(0.0, 1.0, 4001)
+
+    def blocked(
+        eye: np.ndarray, target: np.ndarray, axis: np.ndarray, r: float, top: float
+    ) -> bool:
+        pts = eye[None, :] + t[:, None] * (target - eye)[None, :]
+        near = np.hypot(pts[:, 0] - axis[0], pts[:, 1] - axis[1]) <= r
+        return bool(np.any(near & (pts[:, 2] <= top)))
+
+    def angle(a: np.ndarray, b: np.ndarray) -> float:
+        c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+        return math.acos(max(-1.0, min(1.0, c)))
+
+    n = 4
+    for giy in range(ny):
+        for gix in range(nx):
+            dg = p.d_guide_m[giy, gix]
+            if not p.free[giy, gix] or not (dg < gm.max_range_m or dg == 0):
+                continue
+            for dy in range(-n, n + 1):
+                for dx in range(-n, n + 1):
+                    dist = math.hypot(dy, dx) * res
+                    ring_ok = (dist - pr.interaction_distance_m) ** 2 < (
+                        pr.interaction_distance_m * pr.interaction_tolerance
+                    ) ** 2
+                    if not ring_ok or dist < max(pr.collision_distance_m, 0.55):
+                        continue
+                    viy, vix = giy + dy, gix + dx
+                    if not (0 <= viy < ny and 0 <= vix < nx) or not p.free[viy, vix]:
+                        continue
+                    dv = p.d_visitor_m[viy, vix]
+                    if not math.isfinite(dv):
+                        continue
+                    ge = np.array([gix * res, giy * res, gm.eye_height_m])
+                    ve = np.array([vix * res, viy * res, vm.eye_height_m])
+                    for e, lm in enumerate(p.entry_landmark):
+                        c = p.landmark_center[lm]
+                        if p.guide_score[lm, giy, gix] < pr.v_min_guide:
+                            continue
+                        if p.visitor_score[lm, viy, vix] < pr.v_min_visitor / vm.acuity:
+                            continue
+                        elev = math.atan2(c[2] - ge[2], math.hypot(*(c[:2] - ge[:2])))
+                        if elev > gm.max_pointing_elevation_rad:
+                            continue
+                        t_guide = max(dg / gm.speed_mps, dv / vm.speed_mps)
+                        t_ret = dg / gm.speed_mps
+                        if t_guide + t_ret + p.entry_duration_s[e] >= pr.t_max_s:
+                            continue
+                        top_g = gm.eye_height_m + pr.head_clearance_m
+                        top_v = vm.eye_height_m + pr.head_clearance_m
+                        if blocked(ve, c, ge[:2], gm.body_radius_m, top_g):
+                            continue
+                        if blocked(ge, c, ve[:2], vm.body_radius_m, top_v):
+                            continue
+                        dd = p.d_destination_m[p.entry_destination[e], viy, vix]
+                        deficit = max(0.0, pr.v_desired - p.visitor_score[lm, viy, vix] * vm.acuity)
+                        penalty = pr.guiding_penalty_s if dv >= pr.guiding_threshold_m else 0.0
+                        t_indic = p.entry_duration_s[e] + pr.k_complexity_s * p.entry_complexity[e]
+                        base = (
+                            (t_guide + t_indic) * (kv + kg)
+                            + dd / vm.speed_mps * kv
+                            + t_ret * kg
+                            + pr.k_visibility * deficit
+                            + penalty
+                            + 1.0
+                        )
+                        a1 = angle(ge - c, ve - c)
+                        a2 = angle(ge - ve, c - ve)
+                        a3 = angle(ve - ge, c - ge)
+                        cost = base * (a1 * pr.k_a1 + a2 * pr.k_a2 + a3 * pr.k_a3)
+                        if cost < best:
+                            best, arg = cost, (giy, gix, viy * nx + vix, e)
+    return best, arg
+
+
+def room(ny: int = 12, nx: int = 14) -> np.ndarray:
+    free = np.ones((ny, nx), dtype=bool)
+    free[[0, -1], :] = False
+    free[:, [0, -1]] = False
+    return free
+
+
+def two_landmark_problem(**kw: object) -> Problem:
+    free = room()
+    free[1:8, 7] = False  # a wall with a gap at the top
+    ny, nx = free.shape
+    score = np.zeros((2, ny, nx))
+    score[0, :, 8:] = np.linspace(0.4, 3.0, nx - 8)[None, :]  # seen only beyond the wall
+    score[1, :, :7] = 0.7  # barely seen on the start side
+    centers = np.array([[6.5, 2.0, 2.2], [-0.5, 2.0, 1.8]])
+    args: dict[str, object] = dict(
+        free=free,
+        guide_score=score,
+        landmark_center=centers,
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+        durations_s=[4.0, 30.0],
+        complexities=[1, 3],
+    )
+    args.update(kw)
+    return make_problem(**args)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("max_range_m", [1.0, 3.0, 8.0])
+def test_exhaustive_matches_a_scalar_reference(max_range_m: float) -> None:
+    p = two_landmark_problem(guide_model=GuideModel(max_range_m=max_range_m))
+    ev = evaluate(p)
+    out = exhaustive(ev)
+    ref_cost, ref_arg = _scalar_reference(p)
+    assert out.state is not None and ref_arg is not None
+    assert out.cost == pytest.approx(ref_cost, rel=1e-9)
+    nx = p.shape[1]
+    assert (int(ev.guide_cell[out.state]) // nx, int(ev.guide_cell[out.state]) % nx) == ref_arg[:2]
+    assert int(ev.visitor_cell[out.state]) == ref_arg[2]
+    assert out.entry == ref_arg[3]
+
+
+def test_longer_range_lets_the_guide_use_the_well_seen_landmark() -> None:
+    near = exhaustive(evaluate(two_landmark_problem(guide_model=GuideModel(max_range_m=1.0))))
+    far = exhaustive(evaluate(two_landmark_problem(guide_model=GuideModel(max_range_m=8.0))))
+    assert near.entry == 1  # stuck on the start side: the barely-seen landmark
+    assert far.entry == 0
+    assert far.cost < near.cost
+
+
+def test_propagation_equals_exhaustive_in_an_open_room_and_never_beats_it() -> None:
+    rng = np.random.default_rng(7)
+    free = room()
+    ny, nx = free.shape
+    for trial in range(6):
+        score = rng.uniform(0.0, 2.0, size=(3, ny, nx))
+        centers = np.column_stack(
+            [rng.uniform(-1, 6, 3), rng.uniform(-1, 5, 3), rng.uniform(1.0, 3.0, 3)]
+        )
+        p = make_problem(
+            free=free,
+            guide_score=score,
+            landmark_center=centers,
+            guide_start=(2 + trial, 3),
+            visitor_start=(3 + trial, 4),
+            destination=(10, 12),
+            guide_model=GuideModel(max_range_m=3.0),
+        )
+        ev = evaluate(p)
+        best = exhaustive(ev)
+        plain = propagation(ev)
+        restart = propagation(ev, restart_on_improvement=True)
+        assert best.state is not None
+        assert plain.cost == pytest.approx(best.cost)
+        assert restart.cost >= best.cost - 1e-9
+        # it explored the in-range states and the blocked shell around them, no more
+        assert best.states_explored <= plain.states_explored <= ev.ring.size * ny * nx
+
+
+def test_propagation_stays_within_range_plus_one_shell() -> None:
+    free = room(30, 30)
+    score = np.ones((1, 30, 30))
+    p = make_problem(
+        free=free,
+        guide_score=score,
+        landmark_center=np.array([[20.0, 6.0, 2.0]]),
+        guide_start=(15, 15),
+        visitor_start=(15, 17),
+        destination=(2, 2),
+        guide_model=GuideModel(max_range_m=2.0),
+    )
+    ev = evaluate(p)
+    out = propagation(ev)
+    in_range_states = len(ev.guide_cell)
+    assert out.states_explored > in_range_states  # the shell of blocked states is closed too
+    shell_cells = (2.0 / 0.4 + 2) ** 2 * math.pi  # a disc two cells wider than the range
+    assert out.states_explored < shell_cells * ev.ring.size
+
+
+def test_propagation_cannot_cross_states_it_must_not_expand() -> None:
+    """Two rooms joined by a diagonal one-cell passage: at 0.8 m the visitor can only stand on a
+    side cell of the guide, always a wall in the passage, so those states are closed unexpanded.
+    The exhaustive search finds the far room; the propagation never gets there."""
+    n = 14
+    free = np.zeros((n, n), dtype=bool)
+    free[1:5, 1:5] = True
+    for i in range(5, 9):
+        free[i, i] = True
+    free[9:13, 9:13] = True
+    score = np.zeros((1, n, n))
+    score[0, 9:13, 9:13] = 2.0
+    p = make_problem(
+        free=free,
+        guide_score=score,
+        landmark_center=np.array([[11.0, 11.0, 2.0]]),
+        guide_start=(2, 2),
+        visitor_start=(2, 3),
+        destination=(12, 12),
+        resolution_m=0.8,
+        guide_model=GuideModel(max_range_m=20.0),
+        params=PlannerParams(resolution_m=0.8, t_max_s=300.0),
+    )
+    ev = evaluate(p)
+    best = exhaustive(ev)
+    assert best.state is not None
+    assert int(ev.guide_cell[best.state]) // n >= 9  # in the far room
+    out = propagation(ev)
+    assert out.state is None
+    assert out.states_explored <= 4 * (6 * 6 + 2)  # the start room, its shell, the passage mouth
+
+
+def test_no_solution_reason_names_the_constraint_and_the_best_score() -> None:
+    free = room()
+    ny, nx = free.shape
+    score = np.full((1, ny, nx), 0.3)
+    p = make_problem(
+        free=free,
+        guide_score=score,
+        landmark_center=np.array([[3.0, 6.0, 2.0]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+    )
+    ev = evaluate(p)
+    assert exhaustive(ev).state is None
+    reason = ev.reason()
+    assert "guide visibility" in reason
+    assert "best guide score 0.30 (need 0.50) for lm0" in reason
+
+
+def test_low_acuity_needs_a_better_seen_landmark() -> None:
+    free = room()
+    ny, nx = free.shape
+    score = np.full((1, ny, nx), 0.6)
+    kw: dict[str, object] = dict(
+        free=free,
+        guide_score=score,
+        landmark_center=np.array([[3.0, 6.0, 2.0]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+    )
+    assert exhaustive(evaluate(make_problem(**kw))).state is not None  # type: ignore[arg-type]
+    poor = make_problem(visitor_model=VisitorModel(acuity=0.8), **kw)  # type: ignore[arg-type]
+    ev = evaluate(poor)
+    assert exhaustive(ev).state is None
+    assert "visitor visibility" in ev.reason()
