@@ -4,8 +4,9 @@ Each landmark gets a unique colour, every other triangle is drawn as an occluder
 is rendered offscreen (pyrender through EGL, Mesa's llvmpipe on the CPU) onto the faces of a
 cube map: six 90° views, so no view is distorted beyond the paper's 90° limit. Each pixel is
 weighted by its exact solid angle, so a landmark's solid angle is the sum of the weights of its
-pixels. Only the faces that some landmark's bounding cone touches are rendered, and landmarks
-whose bounding cone is smaller than the ``min_score`` threshold are skipped from that cell.
+pixels. Only the faces that some landmark's bounding cone touches are rendered, and only for
+the landmarks within reach of the cell (the ray backend's rule: beyond
+sqrt(A / (min_score · unit)) a landmark of largest projected area A cannot reach ``min_score``).
 
 Importing this module registers the backend as ``svp.visibility.BACKENDS["render"]``; the grid
 it returns has the same format as the ray backend's, so the planner cannot tell them apart.
@@ -17,7 +18,10 @@ import logging
 import math
 import multiprocessing
 import os
-from collections.abc import Iterator, Sequence
+import sys
+import threading
+import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
@@ -26,9 +30,12 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from tqdm import tqdm
 
 from svp.errors import SvpError
-from svp.models import VISIBILITY_UNIT_SR
+from svp.navgrid import NavGrid
+from svp.scenario import Scenario
+from svp.visibility import BACKENDS, VisibilityGrid
 
 log = logging.getLogger(__name__)
 
@@ -43,8 +50,8 @@ EGL_PACKAGES: tuple[str, ...] = (
 )
 EGL_HINT = "render backend needs EGL: apt-get install " + " ".join(EGL_PACKAGES)
 
-#: Pixels along each edge of a cube-map face: 0.7 % error on the total against 1024 px (FACTS.md).
-DEFAULT_FACE_PX = 128
+#: Pixels along each edge of a cube-map face: the paper's 256 px per 90° (tools/bench_render.py).
+DEFAULT_FACE_PX = 256
 #: Near clipping plane. Cell centres stand in free space, far closer to nothing than this.
 ZNEAR_M = 0.01
 #: Below this many viewpoints, worker processes cost more to start than they save.
@@ -79,23 +86,60 @@ def import_pyrender() -> ModuleType:
     return pyrender
 
 
-def offscreen_renderer(width_px: int, height_px: int) -> Any:
-    """A pyrender OffscreenRenderer, or one clear error line when no context can be made."""
-    pyrender = import_pyrender()
-    try:
-        return pyrender.OffscreenRenderer(width_px, height_px)
-    except Exception as exc:
-        raise RenderUnavailableError(f"{EGL_HINT} ({type(exc).__name__}: {exc})") from exc
+_GL_LOCK = threading.Lock()
+_shared_offscreen: Any = None
+
+
+def _offscreen() -> Any:
+    """The process's one OffscreenRenderer (call with ``_GL_LOCK`` held).
+
+    One context per process: pyrender's EGL ``delete()`` terminates the display that every
+    context shares, so a second renderer would break the first one's.
+    """
+    global _shared_offscreen
+    if _shared_offscreen is None:
+        pyrender = import_pyrender()
+        try:
+            _shared_offscreen = pyrender.OffscreenRenderer(8, 8)
+        except Exception as exc:
+            raise RenderUnavailableError(f"{EGL_HINT} ({type(exc).__name__}: {exc})") from exc
+    return _shared_offscreen
+
+
+def _release_context(renderer: Any) -> None:
+    """Make the context current nowhere, so the next render may come from another thread."""
+    platform = getattr(renderer, "_platform", None)
+    display = getattr(platform, "_egl_display", None)
+    if display is None:
+        return
+    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+
+    eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+
+
+def render_scene(
+    scene: Any, *, width_px: int, height_px: int, flags: int, seg_node_map: Any = None
+) -> np.ndarray:
+    """Colour image uint8[h, w, 3] of a pyrender scene on the shared offscreen context."""
+    with _GL_LOCK:
+        renderer = _offscreen()
+        renderer.viewport_width = width_px
+        renderer.viewport_height = height_px
+        try:
+            colour, _depth = renderer.render(scene, flags=flags, seg_node_map=seg_node_map)
+        finally:
+            _release_context(renderer)
+    return np.asarray(colour)
 
 
 @lru_cache(maxsize=1)
 def egl_status() -> str | None:
     """None when an offscreen context works here, else the reason it does not (for test skips)."""
     try:
-        renderer = offscreen_renderer(8, 8)
+        with _GL_LOCK:
+            _release_context(_offscreen())
     except RenderUnavailableError as exc:
         return str(exc)
-    renderer.delete()
     return None
 
 
@@ -166,23 +210,29 @@ class SceneArrays:
         )
 
 
-class CubeMapRenderer:
-    """Measures each landmark's solid angle from a viewpoint by segmentation rendering.
+class SegmentationRenderer:
+    """Renders which landmark covers each pixel of a perspective view (segmentation colours).
 
     One node holds every occluder (per-node overhead dominates, FACTS.md) and one node each
     landmark; back faces are drawn too, so a wall occludes from both sides as a ray would see.
     """
 
     def __init__(
-        self, *, arrays: SceneArrays, face_px: int = DEFAULT_FACE_PX, znear_m: float = ZNEAR_M
+        self,
+        *,
+        arrays: SceneArrays,
+        width_px: int,
+        height_px: int,
+        yfov_rad: float,
+        znear_m: float = ZNEAR_M,
     ) -> None:
-        if face_px < 2:
-            raise ValueError(f"face_px must be at least 2, got {face_px}")
+        if width_px < 2 or height_px < 2:
+            raise ValueError(f"image must be at least 2x2 pixels, got {width_px}x{height_px}")
         pyrender = import_pyrender()
         self._pyrender = pyrender
         self.n_landmarks = arrays.n_landmarks
-        self.face_px = face_px
-        self.pixel_sr = face_solid_angles_sr(face_px).ravel()
+        self.width_px = width_px
+        self.height_px = height_px
         self.centers, self.radii = bounding_spheres(
             arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
         )
@@ -196,12 +246,14 @@ class CubeMapRenderer:
             colour = (idx & 255, (idx >> 8) & 255, (idx >> 16) & 255)
             self._add_node(arrays.vertices, arrays.faces[arrays.face_landmark == i], colour)
         camera = pyrender.PerspectiveCamera(
-            yfov=math.pi / 2, aspectRatio=1.0, znear=znear_m, zfar=max(10.0, 4.0 * extent)
+            yfov=yfov_rad,
+            aspectRatio=width_px / height_px,
+            znear=znear_m,
+            zfar=max(10.0, 4.0 * extent),
         )
         self._camera_node = self._scene.add(camera, pose=np.eye(4))
-        self._renderer = offscreen_renderer(face_px, face_px)
         self._flags = pyrender.RenderFlags.SEG | pyrender.RenderFlags.SKIP_CULL_FACES
-        self.faces_rendered = 0
+        self.views_rendered = 0
 
     def _add_node(
         self, vertices: np.ndarray, faces: np.ndarray, colour: tuple[int, int, int]
@@ -217,62 +269,65 @@ class CubeMapRenderer:
         node = self._scene.add(self._pyrender.Mesh(primitives=[prim]))
         self._seg_map[node] = colour
 
-    def close(self) -> None:
-        """Free the GL context (a leaked one keeps memory until the process ends)."""
-        self._renderer.delete()
-
-    def __enter__(self) -> CubeMapRenderer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     def render_ids(self, pose: np.ndarray) -> np.ndarray:
-        """Landmark index + 1 of each pixel of one 90° view (0: occluder or nothing), int[px, px]."""
+        """Landmark index + 1 under each pixel (0: occluder or nothing), int[height, width]."""
         self._scene.set_pose(self._camera_node, pose)
-        colour, _depth = self._renderer.render(
-            self._scene, flags=self._flags, seg_node_map=self._seg_map
+        colour = render_scene(
+            self._scene,
+            width_px=self.width_px,
+            height_px=self.height_px,
+            flags=self._flags,
+            seg_node_map=self._seg_map,
         )
         c = colour.astype(np.int32)
         ids = c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
         ids[ids > self.n_landmarks] = 0
-        self.faces_rendered += 1
+        self.views_rendered += 1
         return ids
 
-    def reachable(
-        self, eye: np.ndarray, min_sr: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Which landmarks can reach ``min_sr`` from ``eye``: mask[L], unit directions, half-angles.
 
-        A landmark inside a sphere of radius r at distance d subtends at most the cone
-        2π(1 − √(1 − r²/d²)); when that is below the threshold it cannot be visible enough.
-        """
-        offset = self.centers - eye
-        dist = np.linalg.norm(offset, axis=1)
-        inside = dist <= self.radii
-        ratio = np.clip(self.radii / np.maximum(dist, 1e-12), 0.0, 1.0)
-        half_angle = np.where(inside, math.pi, np.arcsin(ratio))
-        cone_sr = 2.0 * math.pi * (1.0 - np.cos(half_angle))
-        has_faces = self.radii > 0
-        mask = has_faces & (cone_sr >= min_sr)
-        directions = offset / np.maximum(dist, 1e-12)[:, None]
-        return mask, directions, half_angle
+class CubeMapRenderer(SegmentationRenderer):
+    """Each landmark's solid angle from a viewpoint, from 90° segmentation views (a cube map)."""
+
+    def __init__(
+        self, *, arrays: SceneArrays, face_px: int = DEFAULT_FACE_PX, znear_m: float = ZNEAR_M
+    ) -> None:
+        super().__init__(
+            arrays=arrays,
+            width_px=face_px,
+            height_px=face_px,
+            yfov_rad=math.pi / 2,
+            znear_m=znear_m,
+        )
+        self.face_px = face_px
+        self.pixel_sr = face_solid_angles_sr(face_px).ravel()
 
     def solid_angles_sr(
-        self, eye: Sequence[float] | np.ndarray, *, min_sr: float = 0.0
+        self, eye: Sequence[float] | np.ndarray, *, measure: np.ndarray | None = None
     ) -> np.ndarray:
         """Solid angle (sr) of each landmark's visible pixels from ``eye``, float64[L].
 
-        Landmarks whose bounding cone is below ``min_sr`` are not measured and get 0.
+        ``measure`` (bool[L]) picks the landmarks to measure, the others get 0 (all by
+        default); only the cube faces their bounding cones touch are rendered.
         """
         eye = np.asarray(eye, dtype=float)
-        mask, directions, half_angle = self.reachable(eye, min_sr)
+        mask = self.radii > 0
+        if measure is not None:
+            mask = mask & np.asarray(measure, dtype=bool)
         total = np.zeros(self.n_landmarks + 1)
         if not mask.any():
             return total[1:]
+        offset = self.centers[mask] - eye
+        dist = np.linalg.norm(offset, axis=1)
+        radius = self.radii[mask]
+        # half-angle of the cone around each bounding sphere (pi: the eye is inside it)
+        half = np.where(
+            dist <= radius, math.pi, np.arcsin(np.clip(radius / np.maximum(dist, 1e-12), 0, 1))
+        )
+        directions = offset / np.maximum(dist, 1e-12)[:, None]
         axes = np.array([f for f, _up in CUBE_FACES])
-        cos_to_axis = np.clip(directions[mask] @ axes.T, -1.0, 1.0)  # [Lm, 6]
-        touched = np.arccos(cos_to_axis) <= FACE_HALF_DIAGONAL_RAD + half_angle[mask][:, None]
+        angle_to_axis = np.arccos(np.clip(directions @ axes.T, -1.0, 1.0))  # [Lm, 6]
+        touched = angle_to_axis <= FACE_HALF_DIAGONAL_RAD + half[:, None]
         for k in np.flatnonzero(touched.any(axis=0)):
             forward, up = CUBE_FACES[k]
             ids = self.render_ids(camera_pose(eye, np.array(forward), np.array(up)))
@@ -287,9 +342,9 @@ class CubeMapRenderer:
 
 
 def cell_centers(navgrid: Any) -> np.ndarray:
-    """Centres of the navgrid's cells as float[ny, nx, 2], whichever layout centers() uses."""
-    ny, nx = np.asarray(navgrid.free).shape
-    return np.asarray(navgrid.centers(), dtype=float).reshape(ny, nx, 2)
+    """Centres of the navgrid's cells as float[ny, nx, 2] (``NavGrid.centers()`` gives X, Y)."""
+    X, Y = navgrid.centers()
+    return np.stack([np.asarray(X, dtype=float), np.asarray(Y, dtype=float)], axis=-1)
 
 
 def floor_heights(navgrid: Any, scenario: Any) -> np.ndarray:
@@ -309,70 +364,72 @@ def _worker_init(arrays: SceneArrays, face_px: int) -> None:
     _worker_renderer = CubeMapRenderer(arrays=arrays, face_px=face_px)
 
 
-def _worker_chunk(job: tuple[np.ndarray, float]) -> np.ndarray:
-    eyes, min_sr = job
-    assert _worker_renderer is not None
-    return np.stack([_worker_renderer.solid_angles_sr(e, min_sr=min_sr) for e in eyes])
+def _worker_chunk(job: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    eyes, measure = job
+    assert _worker_renderer is not None, "worker not initialised"
+    return np.stack(
+        [_worker_renderer.solid_angles_sr(e, measure=m) for e, m in zip(eyes, measure, strict=True)]
+    )
 
 
-def _solid_angles_many(
+def solid_angles_many(
     *,
     arrays: SceneArrays,
     eyes: np.ndarray,
-    min_sr: float,
-    face_px: int,
-    workers: int,
-    progress: bool,
+    measure: np.ndarray,
+    face_px: int = DEFAULT_FACE_PX,
+    workers: int = 1,
+    progress: bool = False,
 ) -> np.ndarray:
-    """Solid angles float64[N, L] from N eyes, split over worker processes when it pays."""
+    """Solid angles float64[N, L] from N eyes (``measure``: bool[N, L] to compute).
+
+    Chunks of eyes go to ``workers`` processes (each with its own GL context) when there are
+    enough of them to pay for the processes' start.
+    """
     n = len(eyes)
     out = np.zeros((n, arrays.n_landmarks))
-    if n == 0:
+    todo = np.flatnonzero(measure.any(axis=1))
+    if len(todo) == 0:
         return out
-    workers = max(1, min(workers, n // MIN_VIEWPOINTS_PER_WORKER))
+    workers = max(1, min(workers, len(todo) // MIN_VIEWPOINTS_PER_WORKER))
     chunk = 64
-    bounds = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
-    bar = _progress_bar(n, progress)
-    if workers == 1:
-        with CubeMapRenderer(arrays=arrays, face_px=face_px) as renderer:
-            for s, e in bounds:
-                out[s:e] = [renderer.solid_angles_sr(eye, min_sr=min_sr) for eye in eyes[s:e]]
-                bar(e - s)
-        return out
-    # spawn: a forked child must not inherit the parent's GL context
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(arrays, face_px)
-    ) as pool:
-        jobs = [(eyes[s:e], min_sr) for s, e in bounds]
-        for (s, e), res in zip(bounds, pool.map(_worker_chunk, jobs), strict=True):
-            out[s:e] = res
-            bar(e - s)
+    chunks = [todo[s : s + chunk] for s in range(0, len(todo), chunk)]
+    bar = tqdm(
+        total=len(todo),
+        disable=not progress,
+        file=sys.stderr,
+        unit="view",
+        unit_scale=True,
+        desc="visibility (render)",
+    )
+    try:
+        if workers == 1:
+            renderer = CubeMapRenderer(arrays=arrays, face_px=face_px)
+            for idx in chunks:
+                for i in idx:
+                    out[i] = renderer.solid_angles_sr(eyes[i], measure=measure[i])
+                bar.update(len(idx))
+            return out
+        # spawn: a forked child must not inherit the parent's GL context
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(arrays, face_px),
+        ) as pool:
+            jobs = [(eyes[idx], measure[idx]) for idx in chunks]
+            for idx, res in zip(chunks, pool.map(_worker_chunk, jobs), strict=True):
+                out[idx] = res
+                bar.update(len(idx))
+    finally:
+        bar.close()
     return out
 
 
-def _progress_bar(total: int, enabled: bool) -> Any:
-    if not enabled:
-        return lambda _k: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="viewpoint", desc="render visibility", leave=False)
-    return bar.update
-
-
-def iter_viewpoints(
-    centers: np.ndarray, floor: np.ndarray, free: np.ndarray, eye_heights_m: Sequence[float]
-) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """(height index, cell indices [n, 2], eyes [n, 3]) for the free cells at each eye height."""
-    iy, ix = np.nonzero(free)
-    for e, h in enumerate(eye_heights_m):
-        eyes = np.column_stack([centers[iy, ix], floor[iy, ix] + h])
-        yield e, np.column_stack([iy, ix]), eyes
-
-
 def build_render_visibility_grid(
-    scenario: Any,
-    navgrid: Any,
+    scenario: Scenario,
+    navgrid: NavGrid,
     *,
     eye_heights_m: Sequence[float],
     rays_per_landmark: int = 1024,
@@ -380,57 +437,71 @@ def build_render_visibility_grid(
     workers: int = 2,
     progress: bool = False,
     face_px: int = DEFAULT_FACE_PX,
-) -> Any:
-    """The visibility grid by rendering: solid angle of each landmark from each free cell.
+) -> VisibilityGrid:
+    """The visibility grid by rendering: each landmark's solid angle from each free cell.
 
-    Same signature and result as the ray backend. ``rays_per_landmark`` has no meaning here
-    (the cube-map resolution ``face_px`` sets the precision) and is accepted for the registry's
-    common signature. Cells from which a landmark's bounding cone is below ``min_score`` get 0.
+    Same signature, reach rule and result as the ray backend (``svp.visibility``): cells
+    beyond a landmark's reach hold 0, blocked cells hold 0. ``rays_per_landmark`` has no
+    meaning here (the cube-map resolution ``face_px`` sets the precision); it is accepted for
+    the registry's common signature.
     """
-    from svp.visibility import VisibilityGrid
+    from svp.visibility import landmark_reach_m
 
     del rays_per_landmark  # precision comes from face_px
+    heights = np.asarray(list(eye_heights_m), dtype=np.float64)
+    if heights.ndim != 1 or len(heights) == 0 or not np.all(np.isfinite(heights)):
+        raise ValueError("eye_heights_m must be a non-empty list of finite heights")
+    if len(heights) > 1 and not np.all(np.diff(heights) > 0):
+        raise ValueError("eye_heights_m must be strictly increasing")
+    if workers < 1:
+        raise ValueError("workers must be at least 1")
+    if face_px < 2:
+        raise ValueError(f"face_px must be at least 2, got {face_px}")
+    t0 = time.perf_counter()
     free = np.asarray(navgrid.free, dtype=bool)
     ny, nx = free.shape
-    heights = [float(h) for h in eye_heights_m]
     n_landmarks = len(scenario.landmarks)
     arrays = SceneArrays.from_mesh(
         mesh=scenario.mesh, face_landmark=scenario.face_landmark, n_landmarks=n_landmarks
     )
-    centers = cell_centers(navgrid)
-    floor = floor_heights(navgrid, scenario)
-    all_cells: list[np.ndarray] = []
-    all_eyes: list[np.ndarray] = []
-    layers: list[int] = []
-    for e, cells, eyes in iter_viewpoints(centers, floor, free, heights):
-        all_cells.append(cells)
-        all_eyes.append(eyes)
-        layers.extend([e] * len(cells))
-    eyes_all = np.concatenate(all_eyes) if all_eyes else np.zeros((0, 3))
-    cells_all = np.concatenate(all_cells) if all_cells else np.zeros((0, 2), dtype=int)
-    min_sr = float(min_score) * VISIBILITY_UNIT_SR
-    log.info(
-        "render backend: %d viewpoints (%d free cells x %d heights), %d landmarks, %d px faces",
-        len(eyes_all),
-        int(free.sum()),
-        len(heights),
-        n_landmarks,
-        face_px,
-    )
-    sr = _solid_angles_many(
+    X, Y = navgrid.centers()
+    iy, ix = np.nonzero(free)
+    xy = np.column_stack([np.asarray(X)[iy, ix], np.asarray(Y)[iy, ix]])
+    eyes = np.concatenate(
+        [np.column_stack([xy, np.full(len(xy), navgrid.floor_z + h)]) for h in heights]
+    ).reshape(-1, 3)
+    reach = np.array([landmark_reach_m(lm.mesh, min_score=min_score) for lm in scenario.landmarks])
+    lo = np.array([lm.mesh.bounds[0] for lm in scenario.landmarks]).reshape(-1, 3)
+    hi = np.array([lm.mesh.bounds[1] for lm in scenario.landmarks]).reshape(-1, 3)
+    # distance from each eye to each landmark's box [N, L], against its reach
+    gap = np.maximum(np.maximum(lo[None] - eyes[:, None], eyes[:, None] - hi[None]), 0.0)
+    measure = np.linalg.norm(gap, axis=2) <= reach[None, :]
+    sr = solid_angles_many(
         arrays=arrays,
-        eyes=eyes_all,
-        min_sr=min_sr,
+        eyes=eyes,
+        measure=measure,
         face_px=face_px,
         workers=workers,
         progress=progress,
     )
     grid = np.zeros((n_landmarks, len(heights), ny, nx), dtype=np.float32)
-    if len(eyes_all):
-        layer_idx = np.asarray(layers)
-        grid[:, layer_idx, cells_all[:, 0], cells_all[:, 1]] = sr.T.astype(np.float32)
+    n_free = len(xy)
+    for e in range(len(heights)):
+        grid[:, e, iy, ix] = sr[e * n_free : (e + 1) * n_free].T
+    log.info(
+        "visibility grid %s (render): %d landmarks x %d heights over %d free cells: %d views "
+        "(%.0f %% of landmark views), %d px faces, %.1f s",
+        scenario.name,
+        n_landmarks,
+        len(heights),
+        n_free,
+        len(eyes),
+        100.0 * measure.sum() / max(1, measure.size),
+        face_px,
+        time.perf_counter() - t0,
+    )
     return VisibilityGrid(
-        landmark_names=[lm.name for lm in scenario.landmarks],
+        landmark_names=tuple(lm.name for lm in scenario.landmarks),
         eye_heights_m=heights,
         solid_angle_sr=grid,
         origin_xy=navgrid.origin_xy,
@@ -439,14 +510,4 @@ def build_render_visibility_grid(
     )
 
 
-def _register() -> None:
-    """Put this backend into the planner's registry, when the registry exists."""
-    try:
-        from svp import visibility
-    except ImportError:  # the ray backend's module is not there (yet): nothing to register in
-        log.debug("svp.visibility not importable; render backend not registered")
-        return
-    visibility.BACKENDS["render"] = build_render_visibility_grid
-
-
-_register()
+BACKENDS["render"] = build_render_visibility_grid

@@ -1,0 +1,1001 @@
+"""Pictures of a plan, so people can judge it by looking (paper Fig. 3, 4, 5 and 9).
+
+* ``visitor_views.png`` / ``guide_views.png``: what the visitor (the robot) sees from its
+  initial and its planned position, looking at the pointed landmark, with the landmark's
+  silhouette outlined (a colour render with lights; the outline comes from a segmentation
+  render of the same camera).
+* ``plan.png``: the top-down plan: floor plan cut from the mesh at 1 m, blocked cells, both
+  start positions, both placements with headings, the pointing triangle, the guiding paths,
+  the visitor's remaining path, the landmarks labelled, a legend and a scale in metres.
+* ``slice_<landmark>_<height>.png``: one landmark's visibility grid at one eye height over the
+  floor plan, transparent where the landmark is not visible, with a colour bar.
+
+``svp render`` (``add_arguments`` / ``run``) writes them; :func:`write_plan_pictures` is the
+API the guide agent's demo calls for each task. Drawing uses matplotlib's Agg canvas through
+``Figure`` objects (no pyplot state), so it runs headless and in threads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import re
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from matplotlib import colors as mcolors
+from matplotlib import patheffects
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import FancyArrowPatch, Polygon
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+from pydantic import ValidationError
+
+from svp.errors import RequestError, SvpError
+from svp.models import VISIBILITY_UNIT_SR, PlanRequest, PlanResult
+from svp.navgrid import NavGrid
+from svp.render import (
+    CubeMapRenderer,
+    RenderUnavailableError,
+    SceneArrays,
+    SegmentationRenderer,
+    camera_pose,
+    import_pyrender,
+    render_scene,
+)
+from svp.scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+#: Height above the floor of the cut that draws the floor plan (walls, not tables or signs).
+FLOOR_PLAN_CUT_M = 1.0
+#: Size of a perspective view (4:3, like a camera).
+VIEW_WIDTH_PX = 640
+VIEW_HEIGHT_PX = 480
+#: Narrowest and widest vertical field of view of a perspective view.
+MIN_YFOV_RAD = math.radians(50.0)
+MAX_YFOV_RAD = math.radians(90.0)
+
+GUIDE_COLOUR = "#1f5fbf"
+VISITOR_COLOUR = "#1a9641"
+POINTED_COLOUR = "#d7191c"
+LANDMARK_COLOUR = "#e08a00"
+OUTLINE_COLOUR = "#ffe600"
+#: trimesh's colour for a mesh nobody coloured: such nodes get a colour by role instead.
+TRIMESH_DEFAULT_RGBA = (102, 102, 102, 255)
+FLOOR_RGBA = (0.80, 0.74, 0.62, 1.0)
+WALL_RGBA = (0.86, 0.86, 0.84, 1.0)
+#: Cost terms named in the plan's title (the rest stay in the PlanResult).
+PLAN_TITLE_TERMS = (
+    "t_guide_s",
+    "t_indic_s",
+    "t_destination_s",
+    "t_return_s",
+    "visitor_score",
+    "guide_score",
+)
+LANDMARK_PALETTE = ("#e6550d", "#3182bd", "#31a354", "#756bb1", "#de2d26", "#fd8d3c", "#6baed6")
+
+
+# ---------------------------------------------------------------------------------------------
+# Floor plan and landmarks, shared by the plan and the slice
+
+
+def floor_plan_segments(scenario: Scenario, *, cut_m: float = FLOOR_PLAN_CUT_M) -> np.ndarray:
+    """float[n, 2, 2]: the mesh cut by the horizontal plane ``cut_m`` above the floor."""
+    z = scenario.floor_z + cut_m
+    lines = trimesh.intersections.mesh_plane(
+        scenario.mesh, plane_normal=[0.0, 0.0, 1.0], plane_origin=[0.0, 0.0, z]
+    )
+    if len(lines) == 0:
+        return np.zeros((0, 2, 2))
+    return np.asarray(lines)[:, :, :2]
+
+
+def landmark_footprint(mesh: trimesh.Trimesh) -> np.ndarray:
+    """float[k, 2]: convex hull of the landmark seen from above (a thin sign gives a sliver)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(mesh.vertices)[:, :2]
+    try:
+        hull = ConvexHull(pts)
+        return np.asarray(pts[hull.vertices])
+    except (QhullError, ValueError):  # degenerate: all points on a line
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+def _grid_extent(navgrid: NavGrid) -> tuple[float, float, float, float]:
+    xmin, ymin, xmax, ymax = navgrid.bounds_xy
+    return (xmin, xmax, ymin, ymax)
+
+
+def _halo(width: float = 3.0) -> list[Any]:
+    return [patheffects.withStroke(linewidth=width, foreground="white")]
+
+
+def draw_floor_plan(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> None:
+    """Blocked cells in light grey, the 1 m cut of the mesh in black."""
+    if navgrid is not None:
+        blocked = np.ma.masked_where(navgrid.free, np.ones(navgrid.shape))
+        ax.imshow(
+            blocked,
+            origin="lower",
+            extent=_grid_extent(navgrid),
+            cmap=mcolors.ListedColormap(["#c8c8c8"]),
+            alpha=0.55,
+            interpolation="nearest",
+            zorder=0,
+        )
+    segs = floor_plan_segments(scenario)
+    if len(segs):
+        ax.add_collection(LineCollection(list(segs), colors="#202020", linewidths=1.2, zorder=2))
+
+
+def draw_landmarks(ax: Axes, scenario: Scenario, *, pointed: str | None) -> None:
+    """Every landmark's footprint, labelled; the pointed one in red."""
+    for lm in scenario.landmarks:
+        colour = POINTED_COLOUR if lm.name == pointed else LANDMARK_COLOUR
+        foot = landmark_footprint(lm.mesh)
+        ax.add_patch(
+            Polygon(foot, closed=True, facecolor=colour, edgecolor=colour, lw=2.0, zorder=4)
+        )
+        c = lm.center
+        ax.annotate(
+            lm.name,
+            xy=(c[0], c[1]),
+            xytext=(6, 6),
+            textcoords="offset points",
+            fontsize=9,
+            color=colour,
+            fontweight="bold" if lm.name == pointed else "normal",
+            path_effects=_halo(),
+            zorder=9,
+        )
+
+
+def _add_scale_bar(ax: Axes, span_m: float) -> None:
+    length = _nice_length(span_m / 5.0)
+    bar = AnchoredSizeBar(
+        ax.transData,
+        length,
+        f"{length:g} m",
+        loc="lower left",
+        pad=0.4,
+        color="black",
+        frameon=True,
+        size_vertical=span_m / 200.0,
+    )
+    ax.add_artist(bar)
+
+
+def _nice_length(x: float) -> float:
+    """1, 2 or 5 times a power of ten, not above ``x``."""
+    if x <= 0:
+        return 1.0
+    p = 10.0 ** math.floor(math.log10(x))
+    for m in (5.0, 2.0, 1.0):
+        if m * p <= x:
+            return m * p
+    return p
+
+
+def _setup_map_axes(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> float:
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    if navgrid is not None:
+        gx0, gy0, gx1, gy1 = navgrid.bounds_xy
+        xmin, ymin, xmax, ymax = min(xmin, gx0), min(ymin, gy0), max(xmax, gx1), max(ymax, gy1)
+    pad = 0.03 * max(xmax - xmin, ymax - ymin, 1.0)
+    ax.set_xlim(xmin - pad, xmax + pad)
+    ax.set_ylim(ymin - pad, ymax + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, color="#e8e8e8", lw=0.5, zorder=-1)
+    return max(xmax - xmin, ymax - ymin)
+
+
+def _map_figure(scenario: Scenario, *, legend_room: bool) -> tuple[Figure, Axes]:
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    aspect = max(ymax - ymin, 1.0) / max(xmax - xmin, 1.0)
+    width_in = 11.0 if legend_room else 9.0
+    map_width_in = 8.0
+    height_in = float(np.clip(map_width_in * aspect + 1.5, 4.5, 11.0))
+    fig = Figure(figsize=(width_in, height_in), dpi=110, layout="constrained")
+    return fig, fig.add_subplot(1, 1, 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# The top-down plan (paper Fig. 5)
+
+
+def _safe_path(
+    navgrid: NavGrid | None, start: tuple[float, float], goal: tuple[float, float]
+) -> np.ndarray | None:
+    """The navgrid's shortest path, or a straight segment when there is no grid path."""
+    if navgrid is None:
+        return np.array([start, goal])
+    try:
+        path = navgrid.path(start, goal)
+    except RequestError as exc:
+        log.warning("no path drawn: %s", exc)
+        return None
+    return np.vstack([start, path, goal])
+
+
+def _heading_arrow(ax: Axes, x: float, y: float, yaw: float, colour: str, length_m: float) -> None:
+    ax.add_patch(
+        FancyArrowPatch(
+            (x, y),
+            (x + length_m * math.cos(yaw), y + length_m * math.sin(yaw)),
+            arrowstyle="-|>",
+            mutation_scale=14,
+            color=colour,
+            lw=2.0,
+            zorder=8,
+        )
+    )
+
+
+def draw_plan(
+    ax: Axes,
+    *,
+    scenario: Scenario,
+    navgrid: NavGrid | None,
+    request: PlanRequest,
+    result: PlanResult,
+) -> None:
+    """Everything of the plan on one map axes (legend entries carry labels)."""
+    span = _setup_map_axes(ax, scenario, navgrid)
+    draw_floor_plan(ax, scenario, navgrid)
+    pointed = result.landmark
+    draw_landmarks(ax, scenario, pointed=pointed)
+    arrow_m = max(0.5, span / 40.0)
+    g0, v0 = request.guide.as_tuple(), request.visitor.as_tuple()
+    dest = request.destination.as_tuple()
+    route = _chosen_route(request, result)
+    if route is not None and route.destination is not None:
+        dest = route.destination.as_tuple()
+
+    ok = result.status == "ok" and result.guide is not None and result.visitor is not None
+    if ok:
+        assert result.guide is not None and result.visitor is not None
+        gp, vp = result.guide.as_tuple(), result.visitor.as_tuple()
+        guide_path = _safe_path(navgrid, g0, gp)
+        visitor_path = _safe_path(navgrid, v0, vp)
+        remaining = _safe_path(navgrid, vp, dest)
+        back = _safe_path(navgrid, gp, g0)
+        if back is not None:
+            ax.plot(
+                *back.T,
+                color=GUIDE_COLOUR,
+                lw=1.0,
+                ls=":",
+                alpha=0.8,
+                zorder=5,
+                label="guide returns",
+            )
+        if remaining is not None:
+            ax.plot(
+                *remaining.T,
+                color=VISITOR_COLOUR,
+                lw=1.8,
+                ls="--",
+                zorder=5,
+                label="visitor's way to the destination",
+            )
+        if guide_path is not None:
+            ax.plot(*guide_path.T, color=GUIDE_COLOUR, lw=2.5, zorder=6, label="guide's path")
+        if visitor_path is not None:
+            ax.plot(
+                *visitor_path.T,
+                color=VISITOR_COLOUR,
+                lw=2.5,
+                zorder=6,
+                label="visitor's path (guided)" if result.guiding else "visitor's path",
+            )
+        if pointed is not None:
+            c = scenario.landmark(pointed).center
+            tri = np.array([gp, vp, (c[0], c[1])])
+            ax.add_patch(
+                Polygon(
+                    tri,
+                    closed=True,
+                    facecolor=POINTED_COLOUR,
+                    alpha=0.12,
+                    edgecolor="none",
+                    zorder=3,
+                )
+            )
+            ax.add_patch(
+                Polygon(
+                    tri,
+                    closed=True,
+                    fill=False,
+                    edgecolor=POINTED_COLOUR,
+                    lw=1.2,
+                    ls="--",
+                    zorder=3,
+                    label=f"pointing triangle ({pointed})",
+                )
+            )
+        ax.scatter(
+            *gp,
+            s=110,
+            marker="s",
+            color=GUIDE_COLOUR,
+            edgecolor="black",
+            zorder=9,
+            label="guide placement",
+        )
+        ax.scatter(
+            *vp,
+            s=110,
+            marker="o",
+            color=VISITOR_COLOUR,
+            edgecolor="black",
+            zorder=9,
+            label="visitor placement",
+        )
+        _heading_arrow(ax, gp[0], gp[1], result.guide.yaw, GUIDE_COLOUR, arrow_m)
+        _heading_arrow(ax, vp[0], vp[1], result.visitor.yaw, VISITOR_COLOUR, arrow_m)
+    ax.scatter(
+        *g0,
+        s=110,
+        marker="s",
+        facecolor="white",
+        edgecolor=GUIDE_COLOUR,
+        lw=2.0,
+        zorder=9,
+        label="guide start",
+    )
+    ax.scatter(
+        *v0,
+        s=110,
+        marker="o",
+        facecolor="white",
+        edgecolor=VISITOR_COLOUR,
+        lw=2.0,
+        zorder=9,
+        label="visitor start",
+    )
+    ax.scatter(*dest, s=260, marker="*", color="black", zorder=9, label="destination")
+    _add_scale_bar(ax, span)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, framealpha=0.95)
+    ax.set_title(_plan_title(request, result), fontsize=11)
+
+
+def _chosen_route(request: PlanRequest, result: PlanResult) -> Any:
+    for lm in request.landmarks:
+        if lm.name == result.landmark and lm.route == result.route:
+            return lm
+    return None
+
+
+def _plan_title(request: PlanRequest, result: PlanResult) -> str:
+    if result.status != "ok":
+        reason = result.reason or "no reason given"
+        return f"No solution: {_wrap(reason, 90)}"
+    shown = [k for k in PLAN_TITLE_TERMS if k in result.cost_terms] or list(result.cost_terms)
+    terms = ", ".join(f"{k} {result.cost_terms[k]:.1f}" for k in shown)
+    guiding = "guiding" if result.guiding else "no guiding"
+    cost = f"{result.cost:.2f}" if result.cost is not None else "?"
+    return f"Point at {result.landmark} ({guiding}); cost {cost}\n{_wrap(terms, 100)}"
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) or text
+
+
+# ---------------------------------------------------------------------------------------------
+# Perspective views (paper Fig. 4 and 9)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Body:
+    """Another agent drawn in a colour view: a cylinder with a head."""
+
+    x: float
+    y: float
+    radius_m: float
+    height_m: float
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class View:
+    """One perspective: where the eyes are and what the picture says about it."""
+
+    title: str
+    eye: np.ndarray  # float[3]
+    bodies: tuple[Body, ...]
+
+
+def _uniform_colour(mesh: trimesh.Trimesh) -> tuple[float, float, float, float] | None:
+    """The mesh's own colour when it has one (not trimesh's default grey), as RGBA in [0, 1]."""
+    visual = mesh.visual
+    rgba: np.ndarray | None = None
+    if isinstance(visual, trimesh.visual.ColorVisuals):
+        if visual.kind is None:
+            return None
+        rgba = np.asarray(visual.face_colors, dtype=float).mean(axis=0)
+    else:
+        material = getattr(visual, "material", None)
+        factor = getattr(material, "baseColorFactor", None)
+        if factor is None:
+            main = getattr(material, "main_color", None)
+            factor = main
+        if factor is not None:
+            rgba = np.asarray(factor, dtype=float)
+    if rgba is None:
+        return None
+    if rgba.max() > 1.0:
+        rgba = rgba / 255.0
+    if np.allclose(rgba * 255.0, TRIMESH_DEFAULT_RGBA, atol=1.5):
+        return None
+    return (float(rgba[0]), float(rgba[1]), float(rgba[2]), 1.0)
+
+
+def _role_colours(scenario: Scenario) -> dict[str, tuple[float, float, float, float]]:
+    """A colour for each mesh node: its own, else floor / wall / a landmark palette colour."""
+    owner: dict[str, int] = {}
+    for lm in scenario.landmarks:
+        for node in scenario._landmark_nodes[lm.name]:
+            owner[node] = lm.index
+    out: dict[str, tuple[float, float, float, float]] = {}
+    for node, mesh in scenario.node_meshes.items():
+        own = _uniform_colour(mesh)
+        if own is not None:
+            out[node] = own
+        elif node in owner:
+            out[node] = mcolors.to_rgba(LANDMARK_PALETTE[owner[node] % len(LANDMARK_PALETTE)])
+        elif float(mesh.bounds[1, 2]) <= scenario.floor_z + 0.05:
+            out[node] = FLOOR_RGBA
+        else:
+            out[node] = WALL_RGBA
+    return out
+
+
+class ViewRenderer:
+    """Colour and segmentation renders of the scenario from given eyes (one GL context each)."""
+
+    def __init__(
+        self, scenario: Scenario, *, width_px: int = VIEW_WIDTH_PX, height_px: int = VIEW_HEIGHT_PX
+    ) -> None:
+        self._pyrender = import_pyrender()
+        self.scenario = scenario
+        self.width_px = width_px
+        self.height_px = height_px
+        self._arrays = SceneArrays.from_mesh(
+            mesh=scenario.mesh,
+            face_landmark=scenario.face_landmark,
+            n_landmarks=len(scenario.landmarks),
+        )
+        self._static_meshes = self._merged_by_colour()
+        self._seg: dict[float, SegmentationRenderer] = {}  # by field of view
+
+    def _merged_by_colour(self) -> list[Any]:
+        """One pyrender mesh per colour: per-node overhead dominates the render time."""
+        pr = self._pyrender
+        groups: dict[tuple[float, ...], list[trimesh.Trimesh]] = {}
+        for node, rgba in _role_colours(self.scenario).items():
+            groups.setdefault(tuple(round(c, 3) for c in rgba), []).append(
+                self.scenario.node_meshes[node]
+            )
+        meshes = []
+        for key, parts in groups.items():
+            merged = trimesh.util.concatenate(
+                [trimesh.Trimesh(p.vertices, p.faces, process=False) for p in parts]
+            )
+            material = pr.MetallicRoughnessMaterial(
+                baseColorFactor=key, metallicFactor=0.0, roughnessFactor=0.9, doubleSided=True
+            )
+            meshes.append(pr.Mesh.from_trimesh(merged, material=material, smooth=False))
+        return meshes
+
+    def _body_mesh(self, body: Body) -> Any:
+        pr = self._pyrender
+        torso_h = max(0.2, body.height_m - 2.0 * 0.12)
+        torso = trimesh.creation.cylinder(radius=body.radius_m * 0.8, height=torso_h)
+        torso.apply_translation([body.x, body.y, self.scenario.floor_z + torso_h / 2.0])
+        head = trimesh.creation.icosphere(subdivisions=2, radius=0.12)
+        head.apply_translation([body.x, body.y, self.scenario.floor_z + body.height_m - 0.12])
+        both = trimesh.util.concatenate([torso, head])
+        material = pr.MetallicRoughnessMaterial(
+            baseColorFactor=body.rgba, metallicFactor=0.0, roughnessFactor=0.7
+        )
+        return pr.Mesh.from_trimesh(both, material=material, smooth=False)
+
+    def fov_for(self, eye: np.ndarray, target_index: int) -> float:
+        """A vertical field of view that holds the whole landmark, between 50° and 90°."""
+        lm = self.scenario.landmarks[target_index]
+        offsets = np.asarray(lm.mesh.vertices) - eye
+        axis = lm.center - eye
+        axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
+        cosines = offsets @ axis / np.maximum(np.linalg.norm(offsets, axis=1), 1e-9)
+        half = float(np.arccos(np.clip(cosines.min(), -1.0, 1.0)))
+        return float(np.clip(2.6 * half, MIN_YFOV_RAD, MAX_YFOV_RAD))
+
+    def render(
+        self, *, eye: np.ndarray, target_index: int, bodies: Sequence[Body]
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(rgb uint8[h, w, 3], landmark mask bool[h, w], yfov) looking at the landmark."""
+        pr = self._pyrender
+        lm = self.scenario.landmarks[target_index]
+        yfov = round(self.fov_for(eye, target_index), 4)
+        pose = camera_pose(eye, lm.center - eye, np.array([0.0, 0.0, 1.0]))
+        scene = pr.Scene(bg_color=(0.78, 0.86, 0.95, 1.0), ambient_light=(0.45, 0.45, 0.45))
+        for mesh in self._static_meshes:
+            scene.add(mesh)
+        for body in bodies:
+            scene.add(self._body_mesh(body))
+        extent = float(np.ptp(self.scenario.mesh.vertices, axis=0).max())
+        camera = pr.PerspectiveCamera(
+            yfov=yfov,
+            aspectRatio=self.width_px / self.height_px,
+            znear=0.05,
+            zfar=max(10.0, 4.0 * extent),
+        )
+        scene.add(camera, pose=pose)
+        # two soft sun lights and ambient: no light at the eyes, which would burn near walls
+        for direction, intensity in (((-0.4, -0.6, -1.0), 1.6), ((0.6, 0.3, -0.5), 0.7)):
+            d = np.asarray(direction) / np.linalg.norm(direction)
+            light_pose = camera_pose(np.zeros(3), d, np.array([0.0, 0.0, 1.0]))
+            scene.add(pr.DirectionalLight(color=np.ones(3), intensity=intensity), pose=light_pose)
+        rgb = render_scene(
+            scene,
+            width_px=self.width_px,
+            height_px=self.height_px,
+            flags=pr.RenderFlags.SKIP_CULL_FACES,
+        )
+        seg = self._seg.get(yfov)
+        if seg is None:
+            seg = SegmentationRenderer(
+                arrays=self._arrays,
+                width_px=self.width_px,
+                height_px=self.height_px,
+                yfov_rad=yfov,
+                znear_m=0.05,
+            )
+            self._seg[yfov] = seg
+        mask = seg.render_ids(pose) == target_index + 1
+        return np.asarray(rgb), mask, yfov
+
+
+def _project(
+    points: np.ndarray, pose: np.ndarray, *, yfov: float, width_px: int, height_px: int
+) -> np.ndarray:
+    """Pixel (col, row) of scenario points in a camera posed as ``pose``; NaN behind it."""
+    world_to_cam = np.linalg.inv(pose)
+    p = (world_to_cam[:3, :3] @ points.T).T + world_to_cam[:3, 3]
+    f = (height_px / 2.0) / math.tan(yfov / 2.0)
+    z = -p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        col = width_px / 2.0 + f * p[:, 0] / z
+        row = height_px / 2.0 - f * p[:, 1] / z
+    out = np.column_stack([col, row])
+    out[z <= 1e-6] = np.nan
+    return out
+
+
+def draw_view(
+    ax: Axes,
+    *,
+    rgb: np.ndarray,
+    mask: np.ndarray,
+    title: str,
+    landmark_name: str,
+    hidden_box_px: np.ndarray | None,
+) -> None:
+    """The colour view with the landmark's silhouette outlined (or its hidden place marked)."""
+    ax.imshow(rgb, interpolation="bilinear")
+    h, w = mask.shape
+    if mask.any():
+        m = mask.astype(float)
+        ax.contour(m, levels=[0.5], colors=["black"], linewidths=4.5)
+        ax.contour(m, levels=[0.5], colors=[OUTLINE_COLOUR], linewidths=2.2)
+        rows, cols = np.nonzero(mask)
+        label_xy = (float(cols.mean()), float(rows.min()) - 8.0)
+        label = landmark_name
+    else:
+        label = f"{landmark_name}: hidden"
+        if hidden_box_px is not None and np.isfinite(hidden_box_px).all():
+            (c0, r0), (c1, r1) = hidden_box_px.min(axis=0), hidden_box_px.max(axis=0)
+            ax.add_patch(
+                Polygon(
+                    [(c0, r0), (c1, r0), (c1, r1), (c0, r1)],
+                    closed=True,
+                    fill=False,
+                    edgecolor=OUTLINE_COLOUR,
+                    lw=2.0,
+                    ls="--",
+                )
+            )
+            label_xy = (float(c0 + c1) / 2.0, float(r0) - 8.0)
+        else:
+            label_xy = (w / 2.0, h / 2.0)
+    ax.text(
+        float(np.clip(label_xy[0], 40, w - 40)),
+        float(np.clip(label_xy[1], 14, h - 6)),
+        label,
+        color="black",
+        fontsize=10,
+        ha="center",
+        va="bottom",
+        fontweight="bold",
+        bbox={"boxstyle": "round,pad=0.2", "facecolor": OUTLINE_COLOUR, "alpha": 0.9},
+    )
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title, fontsize=10)
+
+
+def _score_text(renderer: Any, eye: np.ndarray, index: int) -> str:
+    sr = float(renderer.solid_angles_sr(eye)[index])
+    return f"visibility {sr / VISIBILITY_UNIT_SR:.2f} ({sr:.4f} sr)"
+
+
+def write_views_picture(
+    path: Path,
+    *,
+    views_renderer: ViewRenderer,
+    cube: Any,
+    views: Sequence[View],
+    landmark_index: int,
+    heading: str,
+) -> Path:
+    """One row of perspective views toward the landmark, side by side."""
+    name = views_renderer.scenario.landmarks[landmark_index].name
+    fig = Figure(figsize=(6.4 * len(views), 5.6), dpi=100, layout="constrained")
+    for k, view in enumerate(views):
+        ax = fig.add_subplot(1, len(views), k + 1)
+        rgb, mask, yfov = views_renderer.render(
+            eye=view.eye, target_index=landmark_index, bodies=view.bodies
+        )
+        lm = views_renderer.scenario.landmarks[landmark_index]
+        pose = camera_pose(view.eye, lm.center - view.eye, np.array([0.0, 0.0, 1.0]))
+        box = _project(
+            np.asarray(trimesh.bounds.corners(lm.mesh.bounds)),
+            pose,
+            yfov=yfov,
+            width_px=views_renderer.width_px,
+            height_px=views_renderer.height_px,
+        )
+        title = f"{view.title}\n{_score_text(cube, view.eye, landmark_index)}"
+        draw_view(ax, rgb=rgb, mask=mask, title=title, landmark_name=name, hidden_box_px=box)
+    fig.suptitle(heading, fontsize=12)
+    fig.savefig(path, bbox_inches="tight")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# The slice of a visibility grid (paper Fig. 3)
+
+
+def slice_scores(visgrid: Any, landmark: str, eye_height_m: float) -> tuple[np.ndarray, str]:
+    """Visibility score float[ny, nx] of one landmark at one eye height, and how it was got.
+
+    Between two layers of the grid the score is interpolated linearly; outside them it is an
+    error (the grid does not know).
+    """
+    names = list(visgrid.landmark_names)
+    if landmark not in names:
+        raise RequestError(f"unknown landmark {landmark!r} (known: {', '.join(sorted(names))})")
+    li = names.index(landmark)
+    heights = np.asarray(visgrid.eye_heights_m, dtype=float)
+    sr = np.asarray(visgrid.solid_angle_sr[li], dtype=float)
+    close = np.flatnonzero(np.isclose(heights, eye_height_m, atol=1e-6))
+    if len(close):
+        return sr[int(close[0])] / VISIBILITY_UNIT_SR, f"{eye_height_m:g} m"
+    if not heights[0] < eye_height_m < heights[-1]:
+        raise RequestError(
+            f"eye height {eye_height_m:g} m is outside the grid's layers "
+            f"({', '.join(f'{h:g}' for h in heights)} m)"
+        )
+    hi = int(np.searchsorted(heights, eye_height_m))
+    lo = hi - 1
+    t = (eye_height_m - heights[lo]) / (heights[hi] - heights[lo])
+    scores = ((1.0 - t) * sr[lo] + t * sr[hi]) / VISIBILITY_UNIT_SR
+    return scores, f"{eye_height_m:g} m (between the {heights[lo]:g} and {heights[hi]:g} m layers)"
+
+
+def write_slice_picture(
+    path: Path,
+    *,
+    scenario: Scenario,
+    navgrid: NavGrid,
+    visgrid: Any,
+    landmark: str,
+    eye_height_m: float,
+) -> Path:
+    """Fig. 3: where a landmark is visible from, at one eye height, over the floor plan."""
+    scores, how = slice_scores(visgrid, landmark, eye_height_m)
+    fig, ax = _map_figure(scenario, legend_room=False)
+    span = _setup_map_axes(ax, scenario, navgrid)
+    draw_floor_plan(ax, scenario, navgrid)
+    visible = scores > 0.0
+    res = float(visgrid.resolution_m)
+    ox, oy = visgrid.origin_xy
+    ny, nx = scores.shape
+    extent = (ox - res / 2, ox + (nx - 0.5) * res, oy - res / 2, oy + (ny - 0.5) * res)
+    if visible.any():
+        vmax = float(scores[visible].max())
+        vmin = float(min(max(scores[visible].min(), 1e-3), vmax / 1.0001))
+        norm: mcolors.Normalize = mcolors.LogNorm(vmin=vmin, vmax=vmax)
+        image = ax.imshow(
+            np.ma.masked_where(~visible, scores),
+            origin="lower",
+            extent=extent,
+            cmap="viridis",
+            norm=norm,
+            interpolation="nearest",
+            alpha=0.9,
+            zorder=1,
+        )
+        bar = fig.colorbar(image, ax=ax, shrink=0.8, pad=0.02)
+        bar.set_label(
+            f"visibility score (log scale; 1 = a 10°×10° patch, {VISIBILITY_UNIT_SR:.4f} sr)"
+        )
+    draw_landmarks(ax, scenario, pointed=landmark)
+    lm = scenario.landmark(landmark)
+    c = lm.center
+    ax.annotate(
+        "",
+        xy=(c[0], c[1]),
+        xytext=(c[0] - 0.08 * span, c[1] + 0.08 * span),
+        arrowprops={"arrowstyle": "-|>", "color": "white", "lw": 2.5},
+        zorder=10,
+    )
+    _add_scale_bar(ax, span)
+    backend = getattr(visgrid, "backend", "?")
+    seen = int(visible.sum())
+    ax.set_title(
+        f"Visibility of {landmark} (at {c[2]:.1f} m) from eye height {how}\n"
+        f"{seen} cells see it; transparent: not visible; {backend} backend",
+        fontsize=11,
+    )
+    fig.savefig(path, bbox_inches="tight")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Public API
+
+
+def _landmark_for_views(request: PlanRequest, result: PlanResult) -> str:
+    return result.landmark if result.landmark is not None else request.landmarks[0].name
+
+
+def _views(
+    scenario: Scenario, request: PlanRequest, result: PlanResult
+) -> tuple[list[View], list[View]]:
+    """The visitor's and the guide's views: initial and, with a solution, planned."""
+    vm, gm = request.visitor_model, request.guide_model
+    floor = scenario.floor_z
+    visitor_rgba = (0.10, 0.59, 0.25, 1.0)
+    guide_rgba = (0.12, 0.37, 0.75, 1.0)
+
+    def guide_body(x: float, y: float) -> Body:
+        return Body(
+            x=x, y=y, radius_m=gm.body_radius_m, height_m=gm.eye_height_m + 0.12, rgba=guide_rgba
+        )
+
+    def visitor_body(x: float, y: float) -> Body:
+        return Body(
+            x=x, y=y, radius_m=vm.body_radius_m, height_m=vm.eye_height_m + 0.12, rgba=visitor_rgba
+        )
+
+    g0, v0 = request.guide, request.visitor
+    visitor_views = [
+        View(
+            title=f"visitor, initial position ({v0.x:.1f}, {v0.y:.1f}), eyes {vm.eye_height_m:g} m",
+            eye=np.array([v0.x, v0.y, floor + vm.eye_height_m]),
+            bodies=(guide_body(g0.x, g0.y),),
+        )
+    ]
+    guide_views = [
+        View(
+            title=f"robot, initial position ({g0.x:.1f}, {g0.y:.1f}), eyes {gm.eye_height_m:g} m",
+            eye=np.array([g0.x, g0.y, floor + gm.eye_height_m]),
+            bodies=(visitor_body(v0.x, v0.y),),
+        )
+    ]
+    if result.status == "ok" and result.guide is not None and result.visitor is not None:
+        g, v = result.guide, result.visitor
+        visitor_views.append(
+            View(
+                title=f"visitor, planned position ({v.x:.1f}, {v.y:.1f})",
+                eye=np.array([v.x, v.y, floor + vm.eye_height_m]),
+                bodies=(guide_body(g.x, g.y),),
+            )
+        )
+        guide_views.append(
+            View(
+                title=f"robot, planned position ({g.x:.1f}, {g.y:.1f})",
+                eye=np.array([g.x, g.y, floor + gm.eye_height_m]),
+                bodies=(visitor_body(v.x, v.y),),
+            )
+        )
+    return visitor_views, guide_views
+
+
+def write_plan_pictures(
+    scenario: Scenario,
+    request: PlanRequest,
+    result: PlanResult,
+    out_dir: Path | str,
+    *,
+    navgrid: NavGrid | None = None,
+) -> list[Path]:
+    """Write the plan's pictures under ``out_dir`` and return their paths.
+
+    ``plan.png`` always; ``visitor_views.png`` and ``guide_views.png`` when an OpenGL context
+    can be made (otherwise one warning says what to install). Without ``navgrid`` the plan is
+    drawn on the scenario's cached navigation grid.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if navgrid is None:
+        navgrid = _navgrid_for(scenario, request)
+    written: list[Path] = []
+    fig, ax = _map_figure(scenario, legend_room=True)
+    draw_plan(ax, scenario=scenario, navgrid=navgrid, request=request, result=result)
+    path = out / "plan.png"
+    fig.savefig(path, bbox_inches="tight")
+    written.append(path)
+
+    name = _landmark_for_views(request, result)
+    index = scenario.landmark(name).index
+    visitor_views, guide_views = _views(scenario, request, result)
+    try:
+        views_renderer = ViewRenderer(scenario)
+        cube = CubeMapRenderer(
+            arrays=SceneArrays.from_mesh(
+                mesh=scenario.mesh,
+                face_landmark=scenario.face_landmark,
+                n_landmarks=len(scenario.landmarks),
+            )
+        )
+        for file, views, who in (
+            ("visitor_views.png", visitor_views, "the visitor"),
+            ("guide_views.png", guide_views, "the robot"),
+        ):
+            written.append(
+                write_views_picture(
+                    out / file,
+                    views_renderer=views_renderer,
+                    cube=cube,
+                    views=views,
+                    landmark_index=index,
+                    heading=f"What {who} sees looking at {name} (outlined)",
+                )
+            )
+    except RenderUnavailableError as exc:
+        log.warning("perspective views not drawn: %s", exc)
+    return written
+
+
+def _navgrid_for(scenario: Scenario, request: PlanRequest) -> NavGrid:
+    from svp.cache import load_or_build_grids
+
+    return load_or_build_grids(scenario, resolution_m=request.params.resolution_m).navgrid
+
+
+# ---------------------------------------------------------------------------------------------
+# ``svp render``
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``svp render``."""
+    parser.add_argument("scenario", help="built-in scenario name or scenario folder")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument(
+        "--request",
+        metavar="FILE",
+        help="a PlanRequest JSON file ('-' for stdin): plan it, draw the plan",
+    )
+    what.add_argument(
+        "--slice", metavar="LANDMARK", help="draw this landmark's visibility grid at --eye-height-m"
+    )
+    parser.add_argument(
+        "--eye-height-m",
+        type=float,
+        default=None,
+        help="eye height of the slice (m); default: the grid's middle layer",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="folder to write the PNGs into (created if needed)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("ray", "render"),
+        default="ray",
+        help="visibility backend of the grids (default ray)",
+    )
+
+
+def _read_request(source: str) -> PlanRequest:
+    try:
+        text = sys.stdin.read() if source == "-" else Path(source).read_text()
+    except OSError as exc:
+        raise RequestError(f"cannot read request {source}: {exc.strerror or exc}") from exc
+    try:
+        return PlanRequest.model_validate_json(text)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "request"
+        raise RequestError(f"request {source}: {loc}: {first['msg']}") from exc
+
+
+def _slice_file_name(landmark: str, eye_height_m: float) -> str:
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", landmark)
+    return f"slice_{safe}_{eye_height_m:.2f}m.png"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``svp render``: write the pictures and print their paths; bad input exits 2."""
+    try:
+        paths = _run(args)
+    except (SvpError, ValueError, OSError) as exc:
+        print(f"svp render: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _run(args: argparse.Namespace) -> list[Path]:
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise RequestError(f"--out {out} exists and is not a folder")
+    from svp.planner import Planner
+
+    planner = Planner(scenario, backend=args.backend, progress=True)
+    if args.slice is not None:
+        scenario.landmark(args.slice)  # unknown landmark: one clear line
+        grids = planner.grids()
+        heights = [float(h) for h in grids.visibility.eye_heights_m]
+        h = (
+            float(args.eye_height_m)
+            if args.eye_height_m is not None
+            else heights[len(heights) // 2]
+        )
+        if not (math.isfinite(h) and h > 0):
+            raise RequestError(f"--eye-height-m must be a positive number, not {h}")
+        out.mkdir(parents=True, exist_ok=True)
+        return [
+            write_slice_picture(
+                out / _slice_file_name(args.slice, h),
+                scenario=scenario,
+                navgrid=grids.navgrid,
+                visgrid=grids.visibility,
+                landmark=args.slice,
+                eye_height_m=h,
+            )
+        ]
+    if args.eye_height_m is not None:
+        raise RequestError("--eye-height-m goes with --slice")
+    request = _read_request(args.request)
+    result = planner.plan(request)
+    navgrid = planner.grids(planner.resolution_for(request.params)).navgrid
+    return write_plan_pictures(scenario, request, result, out, navgrid=navgrid)
