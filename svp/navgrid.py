@@ -201,15 +201,16 @@ class NavGrid:
     ) -> tuple[float, float]:
         """Where a visitor heading for (x, y) leaves the grid (paper §V-A).
 
-        A destination on a free cell is returned as is; otherwise the centre of the free cell
-        nearest (x, y) among those reachable from ``from_xy``.
+        A destination on a free cell reachable from ``from_xy`` is returned as is; otherwise
+        (off the map, in an obstacle, or on an island no path reaches) the centre of the free
+        cell nearest (x, y) among those reachable from ``from_xy``.
         """
         if not (math.isfinite(x) and math.isfinite(y)):
             raise RequestError(f"destination ({x}, {y}) is not a finite position")
-        cell = self.cell_of(x, y)
-        if cell is not None and self.free[cell]:
-            return (float(x), float(y))
         reach = np.isfinite(self.distances_from(*from_xy))
+        cell = self.cell_of(x, y)
+        if cell is not None and reach[cell]:
+            return (float(x), float(y))
         X, Y = self.centers()
         d2 = np.where(reach, (X - x) ** 2 + (Y - y) ** 2, np.inf)
         best = int(np.argmin(d2))

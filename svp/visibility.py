@@ -305,7 +305,7 @@ def build_visibility_grid(
         out[task.landmark, task.height, task.flat_cells] = values
         bar.update(len(task.flat_cells))
 
-    use_pool = workers > 1 and len(tasks) > 1 and n_rays > 4 * _RAYS_PER_TASK
+    use_pool = workers > 1 and len(tasks) > 1 and n_rays > 2 * _RAYS_PER_TASK
     try:
         if not use_pool:
             caster = SceneRaycaster(scenario)

@@ -192,3 +192,97 @@ def open_room(
     ]
     lms = landmarks if landmarks is not None else {"sign_a": ["SignA"]}
     return make_scene(tmp_path, boxes=boxes, landmarks=lms, **kwargs)  # type: ignore[arg-type]
+
+
+# --- ready-made scenes (each returns a scenario folder) -------------------------------------
+
+
+def quad(corners: Sequence[Sequence[float]]) -> trimesh.Trimesh:
+    """A flat, open, four-cornered sheet (two triangles), e.g. a sign without thickness."""
+    v = np.asarray(corners, dtype=float)
+    if v.shape != (4, 3):
+        raise ValueError("a quad needs four 3-D corners")
+    return trimesh.Trimesh(vertices=v, faces=[[0, 1, 2], [0, 2, 3]], process=False)
+
+
+def door_scene(tmp_path: Path) -> Path:
+    """10 x 8 m floor cut by a wall at x = 5 (0.1 m thick, 2.5 m high) with a 1.2 m door
+    between y = 3.4 and 4.6 (lintel from 2.1 m); a sign at the far end."""
+    boxes = [
+        floor_box(0.0, 0.0, 10.0, 8.0),
+        *wall_with_door("Wall", x=5.0, y0=0.0, y1=8.0, door_y0=3.4, door_y1=4.6),
+        sign("SignA", center=(9.9, 4.0, 2.2), size=(0.05, 0.8, 0.6)),
+    ]
+    return make_scene(tmp_path, boxes=boxes, landmarks={"sign_a": ["SignA"]}, name="door")
+
+
+def hole_scene(tmp_path: Path) -> Path:
+    """10 x 8 m floor with a 2 x 2 m hole (a stairwell) over x 4..6, y 3..5, a table (top at
+    0.75 m) over x 1..2, y 6..7, a 5 cm mat over x 7..9, y 1..2 and a sign hanging above head
+    height (2.0 to 2.6 m) over x 8..8.6, y 6..6.05."""
+    boxes = [
+        floor_box(0.0, 0.0, 4.0, 8.0, name="Floor_w"),
+        floor_box(6.0, 0.0, 10.0, 8.0, name="Floor_e"),
+        floor_box(4.0, 0.0, 6.0, 3.0, name="Floor_s"),
+        floor_box(4.0, 5.0, 6.0, 8.0, name="Floor_n"),
+        box("Basement", (0.0, 0.0, -3.1), (10.0, 8.0, -3.0)),
+        box("Table", (1.0, 6.0, 0.0), (2.0, 7.0, 0.75)),
+        box("Mat", (7.0, 1.0, 0.0), (9.0, 2.0, 0.05)),
+        box("HangingSign", (8.0, 6.0, 2.0), (8.6, 6.05, 2.6)),
+    ]
+    return make_scene(tmp_path, boxes=boxes, landmarks={"sign": ["HangingSign"]}, name="hole")
+
+
+def closed_room_scene(tmp_path: Path) -> Path:
+    """12 x 8 m floor with a closed room (walls all round, no door) over x 8..11, y 2..6."""
+    t = 0.1
+    boxes = [
+        floor_box(0.0, 0.0, 12.0, 8.0),
+        box("Room_s", (8.0, 2.0, 0.0), (11.0, 2.0 + t, 2.5)),
+        box("Room_n", (8.0, 6.0 - t, 0.0), (11.0, 6.0, 2.5)),
+        box("Room_w", (8.0, 2.0, 0.0), (8.0 + t, 6.0, 2.5)),
+        box("Room_e", (11.0 - t, 2.0, 0.0), (11.0, 6.0, 2.5)),
+        sign("SignA", center=(0.1, 4.0, 2.2), size=(0.05, 0.8, 0.6)),
+    ]
+    return make_scene(tmp_path, boxes=boxes, landmarks={"sign_a": ["SignA"]}, name="closed_room")
+
+
+def window_scene(tmp_path: Path) -> Path:
+    """A wall at x = 5 (full width) with a window over y 3..5 whose sill is at 1.3 m and top at
+    2.0 m; behind it, a 0.4 m box ("Bed", landmark "bed") at x 6.8..7.2, y 3.8..4.2,
+    z 0.9..1.3: no eye below the sill sees it (a child's 1.1 m eyes); 1.5 m eyes at x = 3 see
+    its top over the sill."""
+    t = 0.05
+    boxes = [
+        floor_box(0.0, 0.0, 10.0, 8.0),
+        box("Wall_s", (5.0 - t, 0.0, 0.0), (5.0 + t, 3.0, 2.5)),
+        box("Wall_n", (5.0 - t, 5.0, 0.0), (5.0 + t, 8.0, 2.5)),
+        box("Wall_sill", (5.0 - t, 3.0, 0.0), (5.0 + t, 5.0, 1.3)),
+        box("Wall_top", (5.0 - t, 3.0, 2.0), (5.0 + t, 5.0, 2.5)),
+        box("Bed", (6.8, 3.8, 0.9), (7.2, 4.2, 1.3)),
+    ]
+    return make_scene(tmp_path, boxes=boxes, landmarks={"bed": ["Bed"]}, name="window")
+
+
+def wall_hides_sign_scene(tmp_path: Path) -> Path:
+    """12 x 8 m floor; a sign ("SignA", landmark "sign_a") on a post at x 11.5, y 1.5, 1.2 to
+    1.8 m high, facing -x; a 2.5 m wall at x = 6 over y 0..3.5 between it and the west end."""
+    boxes = [
+        floor_box(0.0, 0.0, 12.0, 8.0),
+        box("Wall", (5.95, 0.0, 0.0), (6.05, 3.5, 2.5)),
+        sign("SignA", center=(11.5, 1.5, 1.5), size=(0.04, 1.0, 0.6)),
+    ]
+    return make_scene(tmp_path, boxes=boxes, landmarks={"sign_a": ["SignA"]}, name="wall_sign")
+
+
+def two_landmarks_scene(tmp_path: Path) -> Path:
+    """Landmark "front" (a 1 m cube at x 6..7, y 3.5..4.5, z 1..2) stands in front of landmark
+    "back" (a 1 x 2 x 2 m box at x 9..9.5, y 3..5, z 0.5..2.5), seen from the west."""
+    boxes = [
+        floor_box(0.0, 0.0, 12.0, 8.0),
+        box("Front", (6.0, 3.5, 1.0), (7.0, 4.5, 2.0)),
+        box("Back", (9.0, 3.0, 0.5), (9.5, 5.0, 2.5)),
+    ]
+    return make_scene(
+        tmp_path, boxes=boxes, landmarks={"front": ["Front"], "back": ["Back"]}, name="two"
+    )

@@ -1,0 +1,186 @@
+"""The on-disk grid cache: reused while nothing changes, rebuilt when anything it depends on
+changes, never half-written, backends looked up (and imported) by name."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from svp import visibility
+from svp.cache import Grids, default_cache_dir, load_or_build_grids
+from svp.scenario import Scenario, load_scenario
+from tests.svp.scenes import box, floor_box, make_scene, sign
+
+
+def small_scene(tmp_path: Path, *, sign_z: float = 1.5, resolution_m: float = 0.8) -> Path:
+    return make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(0.0, 0.0, 6.0, 4.0),
+            box("Wall", (3.0, 0.0, 0.0), (3.1, 2.0, 2.5)),
+            sign("SignA", center=(5.8, 1.0, sign_z), size=(0.05, 0.6, 0.4)),
+        ],
+        landmarks={"sign_a": ["SignA"]},
+        name="cache_scene",
+        resolution_m=resolution_m,
+        eye_heights_m=(1.2, 1.6),
+    )
+
+
+class CountingBackend:
+    """Wraps the real ray backend and counts the builds."""
+
+    def __init__(self) -> None:
+        self.calls: list[dict[str, Any]] = []
+
+    def __call__(self, scenario: Scenario, navgrid: Any, **kwargs: Any) -> Any:
+        self.calls.append(kwargs)
+        return visibility.build_visibility_grid(scenario, navgrid, **kwargs)
+
+
+@pytest.fixture()
+def counting(monkeypatch: pytest.MonkeyPatch) -> CountingBackend:
+    backend = CountingBackend()
+    monkeypatch.setitem(visibility.BACKENDS, "ray", backend)
+    return backend
+
+
+def build(scenario: Scenario, cache_dir: Path, **kwargs: Any) -> Grids:
+    return load_or_build_grids(scenario, cache_dir=cache_dir, workers=1, **kwargs)
+
+
+def test_default_cache_dir(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("SVP_CACHE_DIR", str(tmp_path / "here"))
+    assert default_cache_dir() == tmp_path / "here"
+    monkeypatch.delenv("SVP_CACHE_DIR")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert default_cache_dir() == tmp_path / ".cache" / "svp"
+
+
+def test_second_load_comes_from_the_cache(tmp_path: Path, counting: CountingBackend) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    first = build(scenario, cache)
+    assert len(counting.calls) == 1
+    # defaults from the scenario's [grid] table
+    assert first.navgrid.resolution_m == 0.8
+    assert first.visibility.eye_heights_m.tolist() == [1.2, 1.6]
+    files = list(cache.iterdir())
+    assert len(files) == 1 and files[0].suffix == ".npz"
+    # a new process would reload the scenario from disk: same content, same file
+    again = build(load_scenario(small_scene(tmp_path)), cache)
+    assert len(counting.calls) == 1
+    np.testing.assert_array_equal(again.navgrid.free, first.navgrid.free)
+    np.testing.assert_array_equal(again.visibility.solid_angle_sr, first.visibility.solid_angle_sr)
+    assert again.navgrid.origin_xy == first.navgrid.origin_xy
+    assert again.navgrid.floor_z == first.navgrid.floor_z
+    assert again.visibility.landmark_names == ("sign_a",)
+    # the score a planner asks for survives the round trip
+    assert again.visibility.score("sign_a", 1.4).max() > 0.5
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        pytest.param(lambda sc, d: build(sc, d, resolution_m=0.4), id="resolution"),
+        pytest.param(lambda sc, d: build(sc, d, eye_heights_m=[1.2, 1.9]), id="eye_heights"),
+        pytest.param(lambda sc, d: build(sc, d, rebuild=True), id="rebuild"),
+    ],
+)
+def test_changed_parameters_rebuild(
+    tmp_path: Path, counting: CountingBackend, change: Callable[[Scenario, Path], Grids]
+) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    build(scenario, cache)
+    grids = change(scenario, cache)
+    assert len(counting.calls) == 2
+    assert grids.navgrid.shape == grids.visibility.shape
+
+
+def test_changed_mesh_or_spec_rebuilds(tmp_path: Path, counting: CountingBackend) -> None:
+    cache = tmp_path / "cache"
+    root = small_scene(tmp_path)
+    build(load_scenario(root), cache)
+    # the mesh changes: the sign moves up
+    small_scene(tmp_path, sign_z=1.9)
+    moved = build(load_scenario(root), cache)
+    assert len(counting.calls) == 2
+    # the spec changes but not the mesh: a different default resolution
+    small_scene(tmp_path, sign_z=1.9, resolution_m=0.4)
+    finer = build(load_scenario(root), cache)
+    assert len(counting.calls) == 3
+    assert finer.navgrid.resolution_m == 0.4 and moved.navgrid.resolution_m == 0.8
+    # back to an earlier content: that file is still there
+    small_scene(tmp_path, sign_z=1.9)
+    build(load_scenario(root), cache)
+    assert len(counting.calls) == 3
+
+
+def test_unreadable_cache_file_is_rebuilt(tmp_path: Path, counting: CountingBackend) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    build(scenario, cache)
+    (path,) = cache.iterdir()
+    path.write_bytes(b"not a zip file")
+    grids = build(scenario, cache)
+    assert len(counting.calls) == 2
+    assert grids.visibility.solid_angle_sr.shape[0] == 1
+    # and the rewritten file is good again
+    build(scenario, cache)
+    assert len(counting.calls) == 2
+
+
+def test_writes_leave_no_temporary_files(tmp_path: Path) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    build(scenario, cache)
+    build(scenario, cache, rebuild=True)
+    assert [p.suffix for p in cache.iterdir()] == [".npz"]
+
+
+def test_unknown_backend_is_a_value_error_naming_it(tmp_path: Path) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    with pytest.raises(ValueError, match="'raytrace'"):
+        build(scenario, tmp_path / "cache", backend="raytrace")
+    assert not (tmp_path / "cache").exists()
+
+
+def test_a_lazy_backend_is_imported_on_demand(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The "render" backend lives in svp.render, imported only when asked for; the same
+    mechanism is exercised here with a module that registers a backend when imported."""
+    from svp import cache as cache_module
+
+    module_dir = tmp_path / "mods"
+    module_dir.mkdir()
+    (module_dir / "svp_lazy_backend_for_test.py").write_text(
+        "from svp import visibility\n"
+        "def build(scenario, navgrid, **kwargs):\n"
+        "    grid = visibility.build_visibility_grid(scenario, navgrid, **kwargs)\n"
+        "    return visibility.VisibilityGrid(landmark_names=grid.landmark_names,\n"
+        "        eye_heights_m=grid.eye_heights_m, solid_angle_sr=grid.solid_angle_sr,\n"
+        "        origin_xy=grid.origin_xy, resolution_m=grid.resolution_m, backend='lazy')\n"
+        "visibility.BACKENDS['lazy'] = build\n"
+    )
+    monkeypatch.syspath_prepend(str(module_dir))
+    monkeypatch.setitem(cache_module._LAZY_BACKENDS, "lazy", "svp_lazy_backend_for_test")
+    monkeypatch.delitem(sys.modules, "svp_lazy_backend_for_test", raising=False)
+    assert "lazy" not in visibility.BACKENDS
+    scenario = load_scenario(small_scene(tmp_path))
+    try:
+        grids = build(scenario, tmp_path / "cache", backend="lazy")
+    finally:
+        registered = visibility.BACKENDS.pop("lazy", None)
+    assert registered is not None and "svp_lazy_backend_for_test" in sys.modules
+    assert grids.visibility.backend == "lazy"
+    # a different backend is a different cache file
+    build(scenario, tmp_path / "cache", backend="ray")
+    assert len(list((tmp_path / "cache").iterdir())) == 2
+    assert cache_module._LAZY_BACKENDS["render"] == "svp.render"
