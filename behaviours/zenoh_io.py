@@ -146,13 +146,20 @@ class Bus:
     def human(self, visitor_id: str) -> tuple[HumanState, float] | None:
         return self.humans.get(visitor_id)
 
-    def put(self, key: str, message: Message) -> None:
-        """Publish one message as JSON (a declared publisher per key, reused)."""
+    def _publisher(self, key: str) -> zenoh.Publisher:
         pub = self._publishers.get(key)
         if pub is None:
             pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON)
             self._publishers[key] = pub
-        pub.put(message.to_bytes())
+        return pub
+
+    def put(self, key: str, message: Message) -> None:
+        """Publish one message as JSON (a declared publisher per key, reused)."""
+        self._publisher(key).put(message.to_bytes())
+
+    def heard_by_someone(self, key: str) -> bool:
+        """Whether any subscriber matches ``key`` right now (e.g. is navigation listening?)."""
+        return bool(self._publisher(key).matching_status)
 
     def close(self) -> None:
         for inbox in self._inboxes:
