@@ -54,8 +54,10 @@ class Planner:
         cache_dir: Path | str | None = None,
         backend: str = "ray",
         progress: bool = False,
+        workers: int = 2,
     ) -> None:
         self.scenario = scenario
+        self.workers = workers
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.backend = backend
         self.progress = progress
@@ -84,6 +86,7 @@ class Planner:
                     backend=self.backend,
                     cache_dir=self.cache_dir,
                     progress=self.progress,
+                    workers=self.workers,
                 )
                 self._grids[res] = grids
         return grids
