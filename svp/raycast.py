@@ -59,9 +59,12 @@ def cone_directions(axes: np.ndarray, cos_half: np.ndarray, n: int) -> np.ndarra
     """float32 [M, n, 3]: n lattice directions over each cone (unit axis [M, 3], cos of the
     half-angle [M]); cos_half = -1 covers the whole sphere."""
     u, phi = lattice(n)
-    cz = 1.0 - u[None, :] * (1.0 - cos_half[:, None])  # [M, n]
+    cz = (1.0 - u[None, :] * (1.0 - cos_half[:, None])).astype(np.float32)  # [M, n]
     sz = np.sqrt(np.clip(1.0 - cz * cz, 0.0, None))
-    cp, sp = np.cos(phi)[None, :], np.sin(phi)[None, :]
+    local = np.empty((len(axes), n, 3), dtype=np.float32)
+    local[:, :, 0] = sz * np.cos(phi).astype(np.float32)[None, :]
+    local[:, :, 1] = sz * np.sin(phi).astype(np.float32)[None, :]
+    local[:, :, 2] = cz
     helper = np.zeros_like(axes)
     use_x = np.abs(axes[:, 2]) > 0.9
     helper[use_x, 0] = 1.0
@@ -69,12 +72,8 @@ def cone_directions(axes: np.ndarray, cos_half: np.ndarray, n: int) -> np.ndarra
     e1 = np.cross(axes, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(axes, e1)
-    out = (
-        (sz * cp)[:, :, None] * e1[:, None, :]
-        + (sz * sp)[:, :, None] * e2[:, None, :]
-        + cz[:, :, None] * axes[:, None, :]
-    )
-    return out.astype(np.float32)
+    frame = np.stack([e1, e2, axes], axis=1).astype(np.float32)  # rows: local x, y, z
+    return np.matmul(local, frame)
 
 
 def bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
@@ -136,7 +135,21 @@ class SceneRaycaster:
         landmark_vertices: list[np.ndarray],
     ) -> None:
         self.mesh = mesh
-        self._ray = _embree_intersector(mesh)
+        _embree_intersector(mesh)  # fails loudly without embreex
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        # our own Embree scene, shifted and scaled as trimesh does for float32 precision,
+        # so that each eye is converted once rather than each of its rays
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        self._shift = vertices.min(axis=0) if len(vertices) else np.zeros(3)
+        self._scale = 100.0 / float(mesh.scale) if len(vertices) and mesh.scale > 0 else 1.0
+        self._embree = rtcore_scene.EmbreeScene()
+        TriangleMesh(
+            scene=self._embree,
+            vertices=((vertices - self._shift) * self._scale).astype(np.float32),
+            indices=np.asarray(mesh.faces, dtype=np.int32),
+        )
         owner = np.asarray(face_owner, dtype=np.int32)
         if len(owner) != len(mesh.faces):
             raise ValueError("face_landmark does not match the merged mesh's faces")
@@ -150,19 +163,32 @@ class SceneRaycaster:
         # build the Embree scene now, so a worker pays for it once
         self.first_hit_owner(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
 
-    def first_hit_owner(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """int32 [n]: landmark index of each ray's first hit, -1 other geometry, -2 nothing."""
-        origins = np.asarray(origins)
-        directions = np.asarray(directions)
-        if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
-            raise ValueError("origins and directions must both be [n, 3]")
-        out = np.empty(len(origins), dtype=np.int32)
-        for s in range(0, len(origins), RAYS_PER_CALL):
-            tri = self._ray.intersects_first(  # type: ignore[attr-defined]
-                origins[s : s + RAYS_PER_CALL], directions[s : s + RAYS_PER_CALL]
-            )
+    def _to_embree(self, points: np.ndarray) -> np.ndarray:
+        return ((np.asarray(points, dtype=np.float64) - self._shift) * self._scale).astype(
+            np.float32
+        )
+
+    def _owners(self, origins32: np.ndarray, dirs32: np.ndarray) -> np.ndarray:
+        """Owners of the first hits of rays already in Embree's frame (float32, unit dirs)."""
+        out = np.empty(len(origins32), dtype=np.int32)
+        for s in range(0, len(origins32), RAYS_PER_CALL):
+            tri = self._embree.run(origins32[s : s + RAYS_PER_CALL], dirs32[s : s + RAYS_PER_CALL])
             out[s : s + RAYS_PER_CALL] = self._owner_lut[np.asarray(tri)]
         return out
+
+    def first_hit_owner(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """int32 [n]: landmark index of each ray's first hit, -1 other geometry, -2 nothing."""
+        origins = np.asarray(origins, dtype=np.float64)
+        directions = np.asarray(directions, dtype=np.float64)
+        if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
+            raise ValueError("origins and directions must both be [n, 3]")
+        norm = np.linalg.norm(directions, axis=1, keepdims=True)
+        if not np.all(norm > 0):
+            raise ValueError("ray directions must not be zero")
+        return self._owners(
+            np.ascontiguousarray(self._to_embree(origins)),
+            np.ascontiguousarray((directions / norm).astype(np.float32)),
+        )
 
     def landmark_solid_angles(
         self, eyes_xyz: np.ndarray, landmark: int, *, rays: int = 1024
@@ -188,8 +214,8 @@ class SceneRaycaster:
             cos_half = np.where(inside, -1.0, np.sqrt(np.clip(1.0 - sin_half**2, 0.0, 1.0)))
             cone_sr = 2.0 * math.pi * (1.0 - cos_half)
             dirs = cone_directions(axes, cos_half, rays).reshape(-1, 3)
-            origins = np.repeat(e.astype(np.float32), rays, axis=0)
-            owner = self.first_hit_owner(origins, dirs).reshape(len(e), rays)
+            origins = np.repeat(self._to_embree(e), rays, axis=0)
+            owner = self._owners(origins, dirs).reshape(len(e), rays)
             out[s : s + per_call] = cone_sr * (owner == landmark).mean(axis=1)
         return out
 

@@ -259,6 +259,20 @@ def _plan_tasks(
                 )
 
 
+def views_within_reach(
+    scenario: Scenario,
+    navgrid: NavGrid,
+    *,
+    eye_heights_m: Sequence[float],
+    min_score: float = 0.05,
+) -> int:
+    """How many (landmark, eye height, free cell) views a build computes: each casts
+    ``rays_per_landmark`` rays (the rest lie beyond their landmark's reach)."""
+    heights = np.asarray(list(eye_heights_m), dtype=np.float64)
+    tasks = _plan_tasks(scenario, navgrid, heights, rays=1 << 30, min_score=min_score)
+    return sum(len(t.flat_cells) for t in tasks)
+
+
 def build_visibility_grid(
     scenario: Scenario,
     navgrid: NavGrid,
