@@ -34,7 +34,7 @@ from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import FancyArrowPatch, Polygon
+from matplotlib.patches import Circle, FancyArrowPatch, Polygon
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from pydantic import ValidationError
 
@@ -198,7 +198,8 @@ def _setup_map_axes(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> fl
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.grid(True, color="#e8e8e8", lw=0.5, zorder=-1)
+    ax.grid(True, color="#e8e8e8", lw=0.5)
+    ax.set_axisbelow(True)
     return max(xmax - xmin, ymax - ymin)
 
 
@@ -750,10 +751,19 @@ def write_slice_picture(
     draw_landmarks(ax, scenario, pointed=landmark)
     lm = scenario.landmark(landmark)
     c = lm.center
+    # the paper's white ring and arrow, the arrow coming from the middle of the map
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    towards = np.array([(xmin + xmax) / 2.0 - c[0], (ymin + ymax) / 2.0 - c[1]])
+    towards = towards / max(float(np.linalg.norm(towards)), 1e-9)
+    ring_m = 0.55 * float(np.ptp(lm.mesh.vertices[:, :2], axis=0).max()) + 0.02 * span
+    tail_m = ring_m + 0.1 * span
+    tail = (c[0] + tail_m * towards[0], c[1] + tail_m * towards[1])
+    ax.add_patch(Circle((c[0], c[1]), ring_m, fill=False, edgecolor="white", lw=2.5, zorder=10))
+    ax.add_patch(Circle((c[0], c[1]), ring_m, fill=False, edgecolor="black", lw=0.8, zorder=10))
     ax.annotate(
         "",
-        xy=(c[0], c[1]),
-        xytext=(c[0] - 0.08 * span, c[1] + 0.08 * span),
+        xy=(c[0] + ring_m * towards[0], c[1] + ring_m * towards[1]),
+        xytext=tail,
         arrowprops={"arrowstyle": "-|>", "color": "white", "lw": 2.5},
         zorder=10,
     )
@@ -761,7 +771,7 @@ def write_slice_picture(
     backend = getattr(visgrid, "backend", "?")
     seen = int(visible.sum())
     ax.set_title(
-        f"Visibility of {landmark} (at {c[2]:.1f} m) from eye height {how}\n"
+        f"Visibility of {landmark} (centre {c[2]:.1f} m high) from eye height {how}\n"
         f"{seen} cells see it; transparent: not visible; {backend} backend",
         fontsize=11,
     )
@@ -927,6 +937,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="ray",
         help="visibility backend of the grids (default ray)",
     )
+    parser.add_argument("--cache-dir", type=Path, default=None, help="grid cache folder")
 
 
 def _read_request(source: str) -> PlanRequest:
@@ -970,7 +981,7 @@ def _run(args: argparse.Namespace) -> list[Path]:
         raise RequestError(f"--out {out} exists and is not a folder")
     from svp.planner import Planner
 
-    planner = Planner(scenario, backend=args.backend, progress=True)
+    planner = Planner(scenario, cache_dir=args.cache_dir, backend=args.backend, progress=True)
     if args.slice is not None:
         scenario.landmark(args.slice)  # unknown landmark: one clear line
         grids = planner.grids()

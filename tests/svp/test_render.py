@@ -1,0 +1,226 @@
+"""The render backend: exact pixel solid angles, occlusion, face culling, agreement with rays."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from svp import render
+from svp.cache import load_or_build_grids
+from svp.models import (
+    VISIBILITY_UNIT_SR,
+    LandmarkRequest,
+    PlannerParams,
+    PlanRequest,
+    Point2,
+)
+from svp.navgrid import build_navgrid
+from svp.planner import Planner
+from svp.render import (
+    CubeMapRenderer,
+    RenderUnavailableError,
+    SceneArrays,
+    build_render_visibility_grid,
+    egl_status,
+    face_solid_angles_sr,
+)
+from svp.scenario import load_scenario
+from svp.visibility import BACKENDS, build_visibility_grid
+from tests.svp.scenes import box, floor_box, make_scene, sign, wall_with_door
+
+EGL_PROBLEM = egl_status()
+needs_egl = pytest.mark.skipif(EGL_PROBLEM is not None, reason=EGL_PROBLEM or "")
+
+
+def _arrays(occluders: list[trimesh.Trimesh], landmarks: list[trimesh.Trimesh]) -> SceneArrays:
+    """A scene from occluder meshes and landmark meshes (landmark i is the i-th)."""
+    meshes = occluders + landmarks
+    owner = [np.full(len(m.faces), -1) for m in occluders]
+    owner += [np.full(len(m.faces), i) for i, m in enumerate(landmarks)]
+    return SceneArrays.from_mesh(
+        mesh=trimesh.util.concatenate(meshes),
+        face_landmark=np.concatenate(owner),
+        n_landmarks=len(landmarks),
+    )
+
+
+def _room() -> trimesh.Trimesh:
+    return trimesh.creation.box(bounds=[[-12.0, -12.0, -1.0], [12.0, 12.0, 6.0]])
+
+
+def _panel(center: tuple[float, float, float], size: tuple[float, float, float]) -> trimesh.Trimesh:
+    c, s = np.asarray(center, dtype=float), np.asarray(size, dtype=float) / 2.0
+    return trimesh.creation.box(bounds=[c - s, c + s])
+
+
+def test_pixel_solid_angles_cover_the_whole_sphere() -> None:
+    for px in (2, 16, 256):
+        w = face_solid_angles_sr(px)
+        assert w.shape == (px, px)
+        assert (w > 0).all()
+        assert 6.0 * w.sum() == pytest.approx(4.0 * math.pi, rel=1e-12)
+        assert np.allclose(w, w[::-1, :]) and np.allclose(w, w.T)
+    # 24 equal quarter-faces; and the centre pixels subtend more than the corner ones
+    assert face_solid_angles_sr(2) == pytest.approx(np.full((2, 2), math.pi / 6.0))
+    w = face_solid_angles_sr(16)
+    assert w[8, 8] > 4.0 * w[0, 0]
+
+
+@needs_egl
+def test_sphere_measures_its_exact_cone() -> None:
+    """A sphere of radius r at distance d subtends 2π(1 − √(1 − r²/d²)), in any direction."""
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
+    eye = np.array([0.0, 0.0, 1.5])
+    # on a face axis, on a face edge and near a cube corner: several faces share the sphere
+    for offset in ((3.0, 0.0, 0.0), (2.2, 2.2, 0.0), (1.8, -1.8, 1.8)):
+        s = sphere.copy()
+        s.apply_translation(eye + np.asarray(offset))
+        renderer = CubeMapRenderer(arrays=_arrays([_room()], [s]), face_px=256)
+        d = float(np.linalg.norm(offset))
+        exact = 2.0 * math.pi * (1.0 - math.sqrt(1.0 - 0.25 / d**2))
+        # the icosphere is inscribed in the sphere: slightly smaller (0.3 % at 4 subdivisions)
+        assert renderer.solid_angles_sr(eye)[0] == pytest.approx(exact, rel=0.01)
+
+
+@needs_egl
+def test_walls_occlude_from_both_sides_and_in_part() -> None:
+    eye = np.array([0.0, 0.0, 1.5])
+    panel = _panel((4.0, 0.0, 1.5), (0.02, 1.0, 1.0))
+    free_view = CubeMapRenderer(arrays=_arrays([_room()], [panel]))
+    seen = free_view.solid_angles_sr(eye)[0]
+    assert seen == pytest.approx(1.0 / 16.0, rel=0.03)  # about A / d² for a small panel
+
+    wall = trimesh.creation.box(bounds=[[2.0, -3.0, 0.0], [2.1, 3.0, 3.0]])
+    wall.invert()  # normals facing away from the eye: back faces must occlude too
+    hidden = CubeMapRenderer(arrays=_arrays([_room(), wall], [panel]))
+    assert hidden.solid_angles_sr(eye)[0] == 0.0
+
+    # a low wall whose top is at eye height hides the panel's lower half
+    low = trimesh.creation.box(bounds=[[2.0, -3.0, 0.0], [2.1, 3.0, 1.5]])
+    half = CubeMapRenderer(arrays=_arrays([_room(), low], [panel]))
+    assert half.solid_angles_sr(eye)[0] == pytest.approx(seen / 2.0, rel=0.05)
+
+
+@needs_egl
+def test_other_landmarks_occlude_and_only_touched_faces_are_rendered() -> None:
+    eye = np.array([0.0, 0.0, 1.5])
+    far = _panel((6.0, 0.0, 1.5), (0.02, 0.6, 0.6))
+    near = _panel((3.0, 0.0, 1.5), (0.02, 1.2, 1.2))  # covers the far one entirely
+    diagonal = _panel((3.0, 3.0, 1.5), (0.3, 0.3, 0.3))
+    renderer = CubeMapRenderer(arrays=_arrays([_room()], [far, near, diagonal]), face_px=64)
+    sr = renderer.solid_angles_sr(eye, measure=np.array([True, True, False]))
+    assert sr[0] == 0.0 and sr[1] > 0.1 and sr[2] == 0.0
+    assert renderer.views_rendered == 1  # both measured panels lie on the +x face only
+    renderer.views_rendered = 0
+    renderer.solid_angles_sr(eye, measure=np.array([False, False, True]))
+    assert renderer.views_rendered == 2  # on the edge between the +x and +y faces
+    renderer.views_rendered = 0
+    assert not renderer.solid_angles_sr(eye, measure=np.zeros(3, dtype=bool)).any()
+    assert renderer.views_rendered == 0
+
+
+def _scene(tmp_path: Path, *, eye_heights_m: tuple[float, ...] = (1.1, 1.5, 1.9)) -> Path:
+    return make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(0.0, 0.0, 10.0, 8.0),
+            *wall_with_door("Wall", x=5.0, y0=0.0, y1=8.0, door_y0=3.0, door_y1=4.2),
+            sign("SignA", center=(9.5, 4.0, 2.0), size=(0.05, 0.8, 0.6)),
+            sign("SignB", center=(3.0, 7.8, 1.6), size=(1.5, 0.05, 0.8)),
+            box("Pillar", (2.0, 3.0, 0.0), (2.4, 3.4, 2.5)),
+        ],
+        landmarks={"sign_a": ["SignA"], "sign_b": ["SignB"]},
+        resolution_m=0.6,
+        eye_heights_m=eye_heights_m,
+    )
+
+
+@needs_egl
+def test_render_and_ray_backends_agree(tmp_path: Path) -> None:
+    """Measured on this scene (0.6 m cells, 256 px faces, 4096 rays): total within 0.3 %;
+    per cell where the score > 0.2, median 1.2 %, 95th percentile 5.4 %, worst 15 % (a sign
+    seen edge-on covers few pixels). The bounds below leave a margin over those figures."""
+    scenario = load_scenario(_scene(tmp_path))
+    nav = build_navgrid(scenario, resolution_m=0.6)
+    heights = [1.2, 1.7]
+    ray = build_visibility_grid(
+        scenario, nav, eye_heights_m=heights, rays_per_landmark=4096, workers=1
+    )
+    ren = build_render_visibility_grid(scenario, nav, eye_heights_m=heights, workers=1)
+    assert ren.backend == "render" and ren.landmark_names == ray.landmark_names
+    assert ren.solid_angle_sr.shape == ray.solid_angle_sr.shape
+    assert ren.solid_angle_sr.dtype == np.float32
+    assert (ren.solid_angle_sr[:, :, ~nav.free] == 0).all()
+    a = ray.solid_angle_sr.astype(np.float64)
+    b = ren.solid_angle_sr.astype(np.float64)
+    for li in range(len(scenario.landmarks)):
+        assert abs(b[li].sum() - a[li].sum()) / a[li].sum() < 0.02
+        seen = a[li] / VISIBILITY_UNIT_SR > 0.2
+        assert seen.sum() > 50
+        rel = np.abs(b[li][seen] - a[li][seen]) / a[li][seen]
+        assert np.median(rel) < 0.04
+        assert np.percentile(rel, 95) < 0.12
+        assert rel.max() < 0.25
+        # both see the same cells: the door and the pillar cast the same shadows
+        assert not ((b[li] == 0) & seen).any()
+
+
+@needs_egl
+def test_cache_and_planner_take_the_render_backend(tmp_path: Path) -> None:
+    scenario = load_scenario(_scene(tmp_path, eye_heights_m=(1.5,)))
+    request = PlanRequest(
+        guide=Point2(x=6.5, y=1.0),
+        visitor=Point2(x=7.1, y=1.6),
+        destination=Point2(x=1.0, y=1.0),
+        landmarks=[
+            LandmarkRequest(name="sign_a", route_duration_s=5.0),
+            LandmarkRequest(name="sign_b", route_duration_s=5.0),
+        ],
+        params=PlannerParams(resolution_m=0.6),
+    )
+    result = Planner(scenario, backend="render", cache_dir=tmp_path).plan(request)
+    assert result.status == "ok", result.reason
+    assert result.landmark == "sign_a"  # sign_b is behind the wall
+
+    assert BACKENDS["render"] is build_render_visibility_grid
+    grids = load_or_build_grids(scenario, resolution_m=0.6, backend="render", cache_dir=tmp_path)
+    assert grids.visibility.backend == "render"
+    # sign_a (on the far wall) is seen from everywhere in its room, and from the other room
+    # only through the door
+    score = grids.visibility.score("sign_a", 1.5)
+    nav = grids.navgrid
+    X, _ = nav.centers()
+    assert (score[(X > 6.0) & nav.free] > 0.05).all()
+    assert score[nav.cell_of(1.5, 7.5)] == 0.0
+    assert score[nav.cell_of(1.5, 3.6)] > 0.05
+
+
+def test_missing_egl_is_one_clear_line_and_rays_still_work(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "pyrender", None)  # import fails, as without EGL
+    monkeypatch.setattr(render, "_shared_offscreen", None)
+    scenario = load_scenario(_scene(tmp_path))
+    with pytest.raises(RenderUnavailableError) as err:
+        load_or_build_grids(scenario, resolution_m=1.5, backend="render", cache_dir=tmp_path)
+    message = str(err.value)
+    assert message.startswith("render backend needs EGL: apt-get install libegl1 libegl-mesa0")
+    assert "\n" not in message
+    grids = load_or_build_grids(scenario, resolution_m=1.5, backend="ray", cache_dir=tmp_path)
+    assert grids.visibility.backend == "ray"
+
+
+def test_bad_arguments_are_refused(tmp_path: Path) -> None:
+    scenario = load_scenario(_scene(tmp_path))
+    nav = build_navgrid(scenario, resolution_m=1.5)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5, 1.2])
+    with pytest.raises(ValueError, match="face_px"):
+        build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], face_px=1)
+    with pytest.raises(ValueError, match="workers"):
+        build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], workers=0)
