@@ -42,8 +42,10 @@ def _arrays(occluders: list[trimesh.Trimesh], landmarks: list[trimesh.Trimesh]) 
     meshes = occluders + landmarks
     owner = [np.full(len(m.faces), -1) for m in occluders]
     owner += [np.full(len(m.faces), i) for i, m in enumerate(landmarks)]
+    merged = trimesh.util.concatenate(meshes)
+    assert isinstance(merged, trimesh.Trimesh)
     return SceneArrays.from_mesh(
-        mesh=trimesh.util.concatenate(meshes),
+        mesh=merged,
         face_landmark=np.concatenate(owner),
         n_landmarks=len(landmarks),
     )
