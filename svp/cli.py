@@ -46,10 +46,12 @@ def _add_grid_options(p: argparse.ArgumentParser) -> None:
 
 
 def _precompute(args: argparse.Namespace) -> int:
-    from svp.cache import default_cache_dir, load_or_build_grids
+    from svp.cache import cache_key, cache_path, default_cache_dir, load_or_build_grids
     from svp.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.workers < 1:
+        raise _BadInputError(f"--workers must be at least 1, not {args.workers}")
     t0 = time.perf_counter()
     grids = load_or_build_grids(
         scenario,
@@ -62,14 +64,17 @@ def _precompute(args: argparse.Namespace) -> int:
         rebuild=args.rebuild,
     )
     elapsed = time.perf_counter() - t0
-    cache = args.cache_dir if args.cache_dir is not None else default_cache_dir()
-    nav = grids.navgrid
+    nav, vis = grids.navgrid, grids.visibility
+    heights = [float(h) for h in vis.eye_heights_m]
+    key = cache_key(
+        scenario, resolution_m=nav.resolution_m, eye_heights_m=heights, backend=args.backend
+    )
+    path = cache_path(scenario, key, args.cache_dir or default_cache_dir())
     ny, nx = nav.shape
     print(
         f"{scenario.name}: grids at {nav.resolution_m:g} m ({nx} x {ny} cells, "
-        f"{int(nav.free.sum())} free, {len(grids.visibility.landmark_names)} landmarks, eye "
-        f"heights {', '.join(f'{h:g}' for h in grids.visibility.eye_heights_m)} m) "
-        f"in {elapsed:.1f} s; cache: {cache}"
+        f"{int(nav.free.sum())} free; {len(vis.landmark_names)} landmarks; eye heights "
+        f"{', '.join(f'{h:g}' for h in heights)} m) in {elapsed:.1f} s; cache: {path}"
     )
     return 0
 
@@ -202,7 +207,10 @@ def main(argv: list[str] | None = None) -> int:
             pictures = importlib.import_module("svp.pictures")
         except Exception as exc:  # a missing or broken optional module: one line, exit 2
             render_error = f"cannot import svp.pictures ({type(exc).__name__}: {exc})"
-    args = build_parser(pictures, render_error).parse_args(argv)
+    try:
+        args = build_parser(pictures, render_error).parse_args(argv)
+    except SystemExit as exc:  # usage errors (one line, see _Parser) and --help
+        return exc.code if isinstance(exc.code, int) else 2
     level = (
         logging.WARNING
         if args.verbose == 0
