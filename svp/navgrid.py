@@ -226,14 +226,55 @@ class NavGrid:
 def _first_hit_z(
     mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, *, chunk: int = 1 << 20
 ) -> np.ndarray:
-    """z of each ray's first hit, NaN where it hits nothing."""
+    """z of each vertical ray's first hit, NaN where it hits nothing (the hit face's plane
+    solved at the ray's x, y: cheaper than asking for hit locations)."""
     out = np.full(len(origins), np.nan)
+    normals = np.asarray(mesh.face_normals)
+    v0 = np.asarray(mesh.triangles[:, 0, :])
     ray = mesh.ray
     for s in range(0, len(origins), chunk):
         o, d = origins[s : s + chunk], directions[s : s + chunk]
-        tri, idx_ray, loc = ray.intersects_id(o, d, multiple_hits=False, return_locations=True)
-        if len(idx_ray):
-            out[s + np.asarray(idx_ray)] = np.asarray(loc)[:, 2]
+        tri = np.asarray(ray.intersects_first(o, d))
+        hit = tri >= 0
+        t = tri[hit]
+        n, p = normals[t], v0[t]
+        oh = o[hit]
+        nz = n[:, 2]
+        # a vertical face cannot be the first hit of a vertical ray, except by rounding
+        safe = np.abs(nz) > 1e-9
+        z = np.where(
+            safe,
+            p[:, 2]
+            - (n[:, 0] * (oh[:, 0] - p[:, 0]) + n[:, 1] * (oh[:, 1] - p[:, 1]))
+            / np.where(safe, nz, 1.0),
+            oh[:, 2],
+        )
+        seg = out[s : s + chunk]
+        seg[hit] = z
+    return out
+
+
+def _enclosed(mesh: trimesh.Trimesh, points: np.ndarray, *, chunk: int = 1 << 20) -> np.ndarray:
+    """bool [n]: the nearest faces straight above and below each point both face away from
+    it, i.e. the point is inside a closed, consistently wound solid. A stray wrongly wound
+    face alone cannot trigger it: it takes both."""
+    out = np.zeros(len(points), dtype=bool)
+    normals_z = np.asarray(mesh.face_normals)[:, 2]
+    ray = mesh.ray
+    for s in range(0, len(points), chunk):
+        p = points[s : s + chunk]
+        up = np.zeros_like(p)
+        up[:, 2] = 1.0
+        tri_up = np.asarray(ray.intersects_first(p, up))
+        inside = np.zeros(len(p), dtype=bool)
+        cand = tri_up >= 0
+        cand[cand] = normals_z[tri_up[cand]] > 1e-6
+        if cand.any():
+            tri_dn = np.asarray(ray.intersects_first(p[cand], -up[cand]))
+            ok = tri_dn >= 0
+            ok[ok] = normals_z[tri_dn[ok]] < -1e-6
+            inside[np.flatnonzero(cand)[ok]] = True
+        out[s : s + chunk] = inside
     return out
 
 
@@ -307,6 +348,12 @@ def build_navgrid(
     o, d = rays_from(floor_z + clearance_height_m, -1.0)
     z_top = _first_hit_z(mesh, o, d).reshape(sub_shape)
     blocked = z_top > floor_z + step_height_m + 1e-3  # NaN -> False
+
+    # inside a closed solid (a shop block, a thick pillar): from the middle of the band, the
+    # first faces above and below are both seen from behind. The cross-sections only give
+    # such a solid's outline, which would leave its inside as a free, unreachable island.
+    o, _ = rays_from(floor_z + (step_height_m + clearance_height_m) / 2.0, 1.0)
+    blocked |= _enclosed(mesh, o).reshape(sub_shape)
 
     # cross-sections of the band
     band = clearance_height_m - step_height_m

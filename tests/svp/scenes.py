@@ -218,8 +218,9 @@ def door_scene(tmp_path: Path) -> Path:
 
 def hole_scene(tmp_path: Path) -> Path:
     """10 x 8 m floor with a 2 x 2 m hole (a stairwell) over x 4..6, y 3..5, a table (top at
-    0.75 m) over x 1..2, y 6..7, a 5 cm mat over x 7..9, y 1..2 and a sign hanging above head
-    height (2.0 to 2.6 m) over x 8..8.6, y 6..6.05."""
+    0.75 m) over x 1..2, y 6..7, a 5 cm mat over x 7..9, y 1..2, a sign hanging above head
+    height (2.0 to 2.6 m) over x 8..8.6, y 6..6.05 and a solid 3 m high block (a shop) over
+    x 7..9.6, y 2.6..5.4."""
     boxes = [
         floor_box(0.0, 0.0, 4.0, 8.0, name="Floor_w"),
         floor_box(6.0, 0.0, 10.0, 8.0, name="Floor_e"),
@@ -229,6 +230,7 @@ def hole_scene(tmp_path: Path) -> Path:
         box("Table", (1.0, 6.0, 0.0), (2.0, 7.0, 0.75)),
         box("Mat", (7.0, 1.0, 0.0), (9.0, 2.0, 0.05)),
         box("HangingSign", (8.0, 6.0, 2.0), (8.6, 6.05, 2.6)),
+        box("Block", (7.0, 2.6, 0.0), (9.6, 5.4, 3.0)),
     ]
     return make_scene(tmp_path, boxes=boxes, landmarks={"sign": ["HangingSign"]}, name="hole")
 

@@ -93,6 +93,15 @@ def test_obstacles_in_the_band_block_and_low_or_high_ones_do_not(hole_grid: NavG
     assert free_at(hole_grid, 8.2, 6.0)  # under the sign hanging from 2.0 m
 
 
+def test_inside_of_a_solid_block_is_not_free(hole_grid: NavGrid) -> None:
+    # 0.8 m and more from the block's walls: only its volume, not its outline, rules it out
+    for x, y in ((8.2, 4.2), (7.8, 3.4), (8.6, 4.6)):
+        assert not free_at(hole_grid, x, y)
+    # around it, the floor is free again
+    assert free_at(hole_grid, 6.6, 4.2) and free_at(hole_grid, 8.2, 6.2)
+    assert free_at(hole_grid, 8.2, 2.2)
+
+
 def test_distances_in_open_space_are_exact_along_axes_and_diagonals() -> None:
     free = np.ones((30, 40), dtype=bool)
     grid = NavGrid(origin_xy=(0.0, 0.0), resolution_m=0.5, free=free, floor_z=0.0)
