@@ -312,6 +312,7 @@ def build_visibility_grid(
         file=sys.stderr,
         unit="view",
         unit_scale=True,
+        mininterval=0.5,
         desc=f"visibility {scenario.name}",
     )
 

@@ -20,6 +20,7 @@ from svp.visibility import (
     VisibilityGrid,
     build_visibility_grid,
     landmark_reach_m,
+    views_within_reach,
 )
 from tests.svp.scenes import box, floor_box, make_scene, quad
 
@@ -274,6 +275,11 @@ def test_cells_beyond_a_landmarks_reach_hold_zero(wall_sign_scenario: Scenario) 
     # nothing cut off could have reached the threshold: the bound holds on every cell
     full_nav, full = _grid(wall_sign_scenario, min_score=0.0)
     assert np.all(full.score("sign_a", 1.5)[far] < 0.5)
+    # the views cast are those within reach
+    cast = views_within_reach(wall_sign_scenario, nav, eye_heights_m=HEIGHTS, min_score=0.5)
+    every = views_within_reach(wall_sign_scenario, nav, eye_heights_m=HEIGHTS, min_score=0.0)
+    assert every == len(HEIGHTS) * int(nav.free.sum())
+    assert int((vis.solid_angle_sr > 0).sum()) <= cast < every - len(HEIGHTS) * int(far.sum()) + 1
 
 
 def test_reach_bound_exceeds_every_solid_angle(sign_scene: Scenario) -> None:
