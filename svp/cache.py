@@ -56,7 +56,13 @@ class Grids:
 
 def _backend(name: str) -> object:
     if name not in BACKENDS and name in _LAZY_BACKENDS:
-        importlib.import_module(_LAZY_BACKENDS[name])  # registers itself in BACKENDS
+        module = _LAZY_BACKENDS[name]
+        try:
+            importlib.import_module(module)  # registers itself in BACKENDS
+        except ImportError as exc:
+            raise ImportError(
+                f"visibility backend {name!r} is unavailable ({module}): {exc}"
+            ) from exc
     try:
         return BACKENDS[name]
     except KeyError:
