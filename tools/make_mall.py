@@ -296,7 +296,7 @@ def _destination(row: str, k: int) -> dict[str, object]:
         # each central shop: one simple route per corridor side and one corridor signboard
         sign_corridor, front_corridor, board_corridor = {
             0: ("left", "right", "right"),
-            1: ("right", "right", "left"),
+            1: ("right", "left", "left"),
             2: ("left", "left", "right"),
         }[k]
         exits = {"left": left, "right": right}

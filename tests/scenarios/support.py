@@ -1,0 +1,49 @@
+"""Helpers of the scenario tests: presets, one-call planning, how far a plan walks the visitor."""
+
+from __future__ import annotations
+
+import math
+
+from svp.models import GuideModel, PlannerParams, PlanResult, VisitorModel
+from svp.planner import Planner
+
+MALL_RESOLUTION_M = 0.8
+LAB_RESOLUTION_M = 0.4
+
+
+def preset(planner: Planner, name: str) -> VisitorModel:
+    """The scenario's ``[[visitors]]`` preset ``name`` as a VisitorModel."""
+    for p in planner.scenario.spec.visitors:
+        if p.name == name:
+            fields = p.model_dump(exclude={"name"}, exclude_none=True)
+            return VisitorModel(**fields)
+    raise KeyError(name)
+
+
+def plan(
+    planner: Planner,
+    destination: str,
+    *,
+    guide_xy: tuple[float, float],
+    visitor_xy: tuple[float, float],
+    resolution_m: float,
+    visitor: VisitorModel | None = None,
+    guide: GuideModel | None = None,
+    **params: object,
+) -> PlanResult:
+    """Plan one of the scenario's destinations with its own routes."""
+    request = planner.request_for(
+        destination,
+        guide_xy=guide_xy,
+        visitor_xy=visitor_xy,
+        visitor_model=visitor or preset(planner, "adult"),
+        guide_model=guide or GuideModel(),
+        params=PlannerParams(resolution_m=resolution_m, **params),  # type: ignore[arg-type]
+    )
+    return planner.plan(request)
+
+
+def walked_m(result: PlanResult, start_xy: tuple[float, float]) -> float:
+    """How far the plan moves the visitor from where they stood (straight line)."""
+    assert result.visitor is not None
+    return math.hypot(result.visitor.x - start_xy[0], result.visitor.y - start_xy[1])

@@ -1,0 +1,120 @@
+"""The paper's results in the lab building (Fig. 3/4, 7, 8), and sensible plans by default."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from svp.models import VISIBILITY_UNIT_SR, GuideModel, PlannerParams
+from svp.planner import Planner
+from svp.raycast import SceneRaycaster
+from tests.scenarios.support import LAB_RESOLUTION_M, plan, preset, walked_m
+
+RES = LAB_RESOLUTION_M
+#: Fig. 3/4: in the entry hall, 1 m in front of the door to the large hall
+FIG4_SPOT_XY = (11.0, 6.0)
+#: Fig. 7: outside the apartment's bedroom window
+WINDOW = {"guide_xy": (16.2, 4.8), "visitor_xy": (16.2, 4.0)}
+#: Fig. 8: in the large hall, the restroom's door hidden behind the corridor wall
+HALL = {"guide_xy": (15.0, 9.0), "visitor_xy": (15.0, 8.2)}
+#: the apartment's outer walls (x and y spans), see tools/make_lab.py
+APARTMENT_X_M, APARTMENT_Y_M = (17.5, 26.5), (1.6, 10.6)
+
+
+def _inside_apartment(x: float, y: float) -> bool:
+    return APARTMENT_X_M[0] < x < APARTMENT_X_M[1] and APARTMENT_Y_M[0] < y < APARTMENT_Y_M[1]
+
+
+def test_fig3_4_high_sign_behind_the_lintel_hidden_from_taller_eyes(
+    lab: Planner, lab_raycaster: SceneRaycaster
+) -> None:
+    """Fig. 3/4: the high sign hanging behind the wall above the door is visible from 1.5 m
+    eyes and hidden by the lintel from 1.9 m eyes at the same spot (ray caster and grid)."""
+    grids = lab.grids(RES)
+    cell = grids.navgrid.nearest_free(*FIG4_SPOT_XY)
+    x, y = grids.navgrid.center_of(*cell)
+    index = lab.scenario.landmark("hall_sign").index
+    low = lab_raycaster.landmark_solid_angle(np.array([x, y, 1.5]), index) / VISIBILITY_UNIT_SR
+    high = lab_raycaster.landmark_solid_angle(np.array([x, y, 1.9]), index) / VISIBILITY_UNIT_SR
+    threshold = PlannerParams().v_min_visitor
+    assert low >= threshold
+    assert high < 0.05
+    vis = grids.visibility
+    assert vis.score("hall_sign", 1.5)[cell] == pytest.approx(low, rel=0.1)
+    assert vis.score("hall_sign", 1.9)[cell] < 0.05
+    # Fig. 3: from the large hall itself, the sign is plain to see at both heights
+    hall_cell = grids.navgrid.nearest_free(15.0, 6.0)
+    assert vis.score("hall_sign", 1.9)[hall_cell] >= threshold
+
+
+def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner) -> None:
+    """Fig. 7: the same request, only the visitor's height differs: the adult is shown the
+    bed through the window; the child, who cannot see over the sill, is guided into the
+    apartment or shown another landmark."""
+    kwargs = {
+        **WINDOW,
+        "guide": GuideModel(max_range_m=10.0),
+        "resolution_m": RES,
+        "prefer_start": False,
+    }
+    adult = plan(lab, "bedroom", visitor=preset(lab, "adult"), **kwargs)  # type: ignore[arg-type]
+    child = plan(lab, "bedroom", visitor=preset(lab, "child"), **kwargs)  # type: ignore[arg-type]
+    assert adult.status == "ok" and child.status == "ok", (adult.reason, child.reason)
+    assert adult.landmark == "bed"
+    assert walked_m(adult, WINDOW["visitor_xy"]) < 1.0
+    assert adult.visitor is not None and not _inside_apartment(adult.visitor.x, adult.visitor.y)
+    assert child.visitor is not None
+    guided_in = child.landmark == "bed" and walked_m(child, WINDOW["visitor_xy"]) >= 2.0
+    assert guided_in or child.landmark != "bed"
+    # the window's sill is what hides the bed from the child where the adult stands
+    grids = lab.grids(RES)
+    cell = grids.navgrid.nearest_free(adult.visitor.x, adult.visitor.y)
+    assert grids.visibility.score("bed", 1.1)[cell] == 0.0
+    assert grids.visibility.score("bed", 1.6)[cell] >= 0.5
+
+
+def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Planner) -> None:
+    """Fig. 8a/8b: at its normal speed the robot takes the visitor to where the restroom's door
+    itself is visible; a slow robot prefers not to guide and points at the sign above the
+    door the visitor has to take."""
+    fast = plan(
+        lab,
+        "restroom",
+        **HALL,
+        guide=GuideModel(max_range_m=10.0, speed_mps=0.8),
+        resolution_m=RES,
+        prefer_start=False,
+    )
+    slow = plan(
+        lab,
+        "restroom",
+        **HALL,
+        guide=GuideModel(max_range_m=10.0, speed_mps=0.2),
+        resolution_m=RES,
+        prefer_start=False,
+    )
+    assert fast.status == "ok" and slow.status == "ok", (fast.reason, slow.reason)
+    assert fast.landmark == "restroom_door"
+    assert fast.guiding and walked_m(fast, HALL["visitor_xy"]) >= 2.0
+    vis, nav = lab.grids(RES).visibility, lab.grids(RES).navgrid
+    start_cell = nav.nearest_free(*HALL["visitor_xy"])
+    assert vis.score("restroom_door", preset(lab, "adult").eye_height_m)[start_cell] < 0.5
+    assert slow.landmark == "restroom_sign"
+    assert walked_m(slow, HALL["visitor_xy"]) < 0.4
+    assert "door under that sign" in lab.scenario.route_text("restroom", "restroom_sign")
+
+
+def test_every_destination_gets_a_plan_from_the_base_with_defaults(lab: Planner) -> None:
+    """The scenario's defaults give sensible plans: an adult at the robot's base is sent to
+    every destination by one of its routes."""
+    base = lab.scenario.base
+    for dest in lab.scenario.spec.destinations:
+        result = plan(
+            lab,
+            dest.name,
+            guide_xy=(base.x, base.y),
+            visitor_xy=(base.x + 0.8, base.y),
+            resolution_m=RES,
+        )
+        assert result.status == "ok", f"{dest.name}: {result.reason}"
+        assert result.landmark in {r.landmark for r in dest.routes}
