@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 SUBGRID_SPACING_M = 0.05
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class NavGrid:
     """Free cells of the floor, indexed ``[iy, ix]``; cell centres at ``origin + index * res``."""
 

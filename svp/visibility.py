@@ -46,7 +46,7 @@ FORMAT_VERSION = 1
 _RAYS_PER_TASK = 1 << 19
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class VisibilityGrid:
     """Solid angles (sr) [landmark, eye height, iy, ix] over a navigation grid's cells."""
 
@@ -221,7 +221,7 @@ def _worker_task(
     return task_id, _WORKER_RAYCASTER.landmark_solid_angles(eyes, landmark, rays=rays)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class _Task:
     landmark: int
     height: int
