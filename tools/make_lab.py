@@ -166,7 +166,6 @@ def _apartment(sb: SceneBuilder) -> None:
     corner on the west wall, a living room with a table."""
     t = APT_WALL_T_M
     (x0, x1), (y0, y1) = APT_X_M, APT_Y_M
-    wall = {"height_m": APT_WALL_H_M, "thickness_m": t}
     sb.wall(
         "Apt_Wall_W",
         along="y",
@@ -181,11 +180,33 @@ def _apartment(sb: SceneBuilder) -> None:
             ),
             Opening(start_m=APT_DOOR_Y_M[0] - y0, end_m=APT_DOOR_Y_M[1] - y0),
         ],
-        **wall,
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
     )
-    sb.wall("Apt_Wall_E", along="y", at_m=x1 - t / 2.0, span_m=(y0, y1), **wall)
-    sb.wall("Apt_Wall_S", along="x", at_m=y0 + t / 2.0, span_m=(x0 + t, x1 - t), **wall)
-    sb.wall("Apt_Wall_N", along="x", at_m=y1 - t / 2.0, span_m=(x0 + t, x1 - t), **wall)
+    sb.wall(
+        "Apt_Wall_E",
+        along="y",
+        at_m=x1 - t / 2.0,
+        span_m=(y0, y1),
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
+    )
+    sb.wall(
+        "Apt_Wall_S",
+        along="x",
+        at_m=y0 + t / 2.0,
+        span_m=(x0 + t, x1 - t),
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
+    )
+    sb.wall(
+        "Apt_Wall_N",
+        along="x",
+        at_m=y1 - t / 2.0,
+        span_m=(x0 + t, x1 - t),
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
+    )
     sb.wall(
         "Apt_Bedroom_N",
         along="x",
@@ -198,14 +219,16 @@ def _apartment(sb: SceneBuilder) -> None:
                 top_m=DOOR_TOP_M,
             )
         ],
-        **wall,
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
     )
     sb.wall(
         "Apt_Bedroom_E",
         along="y",
         at_m=BEDROOM_X1_M,
         span_m=(y0 + t, BEDROOM_Y1_M - t / 2.0),
-        **wall,
+        height_m=APT_WALL_H_M,
+        thickness_m=t,
     )
     # the bed: a 2 x 1.6 m frame and mattress, its headboard against the partition
     hb = BEDROOM_X1_M - t / 2.0

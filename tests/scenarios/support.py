@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 from svp.models import GuideModel, PlannerParams, PlanResult, VisitorModel
 from svp.planner import Planner
 
 MALL_RESOLUTION_M = 0.8
 LAB_RESOLUTION_M = 0.4
+
+
+class Start(NamedTuple):
+    """Where the robot and the visitor stand when the visitor asks."""
+
+    guide_xy: tuple[float, float]
+    visitor_xy: tuple[float, float]
 
 
 def preset(planner: Planner, name: str) -> VisitorModel:
@@ -23,27 +31,27 @@ def preset(planner: Planner, name: str) -> VisitorModel:
 def plan(
     planner: Planner,
     destination: str,
+    start: Start,
     *,
-    guide_xy: tuple[float, float],
-    visitor_xy: tuple[float, float],
     resolution_m: float,
     visitor: VisitorModel | None = None,
     guide: GuideModel | None = None,
-    **params: object,
+    **params: Any,
 ) -> PlanResult:
     """Plan one of the scenario's destinations with its own routes."""
     request = planner.request_for(
         destination,
-        guide_xy=guide_xy,
-        visitor_xy=visitor_xy,
+        guide_xy=start.guide_xy,
+        visitor_xy=start.visitor_xy,
         visitor_model=visitor or preset(planner, "adult"),
         guide_model=guide or GuideModel(),
-        params=PlannerParams(resolution_m=resolution_m, **params),  # type: ignore[arg-type]
+        params=PlannerParams(resolution_m=resolution_m, **params),
     )
     return planner.plan(request)
 
 
-def walked_m(result: PlanResult, start_xy: tuple[float, float]) -> float:
+def walked_m(result: PlanResult, start: Start) -> float:
     """How far the plan moves the visitor from where they stood (straight line)."""
     assert result.visitor is not None
-    return math.hypot(result.visitor.x - start_xy[0], result.visitor.y - start_xy[1])
+    x, y = start.visitor_xy
+    return math.hypot(result.visitor.x - x, result.visitor.y - y)

@@ -8,15 +8,15 @@ import pytest
 from svp.models import VISIBILITY_UNIT_SR, GuideModel, PlannerParams
 from svp.planner import Planner
 from svp.raycast import SceneRaycaster
-from tests.scenarios.support import LAB_RESOLUTION_M, plan, preset, walked_m
+from tests.scenarios.support import LAB_RESOLUTION_M, Start, plan, preset, walked_m
 
 RES = LAB_RESOLUTION_M
 #: Fig. 3/4: in the entry hall, 1 m in front of the door to the large hall
 FIG4_SPOT_XY = (11.0, 6.0)
 #: Fig. 7: outside the apartment's bedroom window
-WINDOW = {"guide_xy": (16.2, 4.8), "visitor_xy": (16.2, 4.0)}
+WINDOW = Start((16.2, 4.8), (16.2, 4.0))
 #: Fig. 8: in the large hall, the restroom's door hidden behind the corridor wall
-HALL = {"guide_xy": (15.0, 9.0), "visitor_xy": (15.0, 8.2)}
+HALL = Start((15.0, 9.0), (15.0, 8.2))
 #: the apartment's outer walls (x and y spans), see tools/make_lab.py
 APARTMENT_X_M, APARTMENT_Y_M = (17.5, 26.5), (1.6, 10.6)
 
@@ -51,20 +51,25 @@ def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner
     """Fig. 7: the same request, only the visitor's height differs: the adult is shown the
     bed through the window; the child, who cannot see over the sill, is guided into the
     apartment or shown another landmark."""
-    kwargs = {
-        **WINDOW,
-        "guide": GuideModel(max_range_m=10.0),
-        "resolution_m": RES,
-        "prefer_start": False,
-    }
-    adult = plan(lab, "bedroom", visitor=preset(lab, "adult"), **kwargs)  # type: ignore[arg-type]
-    child = plan(lab, "bedroom", visitor=preset(lab, "child"), **kwargs)  # type: ignore[arg-type]
+    guide = GuideModel(max_range_m=10.0)
+    adult, child = (
+        plan(
+            lab,
+            "bedroom",
+            WINDOW,
+            visitor=preset(lab, who),
+            guide=guide,
+            resolution_m=RES,
+            prefer_start=False,
+        )
+        for who in ("adult", "child")
+    )
     assert adult.status == "ok" and child.status == "ok", (adult.reason, child.reason)
     assert adult.landmark == "bed"
-    assert walked_m(adult, WINDOW["visitor_xy"]) < 1.0
+    assert walked_m(adult, WINDOW) < 1.0
     assert adult.visitor is not None and not _inside_apartment(adult.visitor.x, adult.visitor.y)
     assert child.visitor is not None
-    guided_in = child.landmark == "bed" and walked_m(child, WINDOW["visitor_xy"]) >= 2.0
+    guided_in = child.landmark == "bed" and walked_m(child, WINDOW) >= 2.0
     assert guided_in or child.landmark != "bed"
     # the window's sill is what hides the bed from the child where the adult stands
     grids = lab.grids(RES)
@@ -80,7 +85,7 @@ def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Pl
     fast = plan(
         lab,
         "restroom",
-        **HALL,
+        HALL,
         guide=GuideModel(max_range_m=10.0, speed_mps=0.8),
         resolution_m=RES,
         prefer_start=False,
@@ -88,19 +93,19 @@ def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Pl
     slow = plan(
         lab,
         "restroom",
-        **HALL,
+        HALL,
         guide=GuideModel(max_range_m=10.0, speed_mps=0.2),
         resolution_m=RES,
         prefer_start=False,
     )
     assert fast.status == "ok" and slow.status == "ok", (fast.reason, slow.reason)
     assert fast.landmark == "restroom_door"
-    assert fast.guiding and walked_m(fast, HALL["visitor_xy"]) >= 2.0
+    assert fast.guiding and walked_m(fast, HALL) >= 2.0
     vis, nav = lab.grids(RES).visibility, lab.grids(RES).navgrid
-    start_cell = nav.nearest_free(*HALL["visitor_xy"])
+    start_cell = nav.nearest_free(*HALL.visitor_xy)
     assert vis.score("restroom_door", preset(lab, "adult").eye_height_m)[start_cell] < 0.5
     assert slow.landmark == "restroom_sign"
-    assert walked_m(slow, HALL["visitor_xy"]) < 0.4
+    assert walked_m(slow, HALL) < 0.4
     assert "door under that sign" in lab.scenario.route_text("restroom", "restroom_sign")
 
 
@@ -112,8 +117,7 @@ def test_every_destination_gets_a_plan_from_the_base_with_defaults(lab: Planner)
         result = plan(
             lab,
             dest.name,
-            guide_xy=(base.x, base.y),
-            visitor_xy=(base.x + 0.8, base.y),
+            Start((base.x, base.y), (base.x + 0.8, base.y)),
             resolution_m=RES,
         )
         assert result.status == "ok", f"{dest.name}: {result.reason}"

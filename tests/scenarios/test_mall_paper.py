@@ -11,15 +11,15 @@ import pytest
 
 from svp.models import GuideModel, LandmarkRequest, PlannerParams, PlanRequest, Point2
 from svp.planner import Planner
-from tests.scenarios.support import MALL_RESOLUTION_M, plan, preset, walked_m
+from tests.scenarios.support import MALL_RESOLUTION_M, Start, plan, preset, walked_m
 
 RES = MALL_RESOLUTION_M
 #: Fig. 5a: in the hall, right of the left corridor's opening
-START_A = {"guide_xy": (16.0, 9.6), "visitor_xy": (16.0, 8.8)}
+START_A = Start((16.0, 9.6), (16.0, 8.8))
 #: Fig. 5b: in the hall, facing the right corridor
-START_B_HALL = {"guide_xy": (27.0, 9.6), "visitor_xy": (27.0, 8.8)}
+START_B_HALL = Start((27.0, 9.6), (27.0, 8.8))
 #: Fig. 5c: a few steps further, at the mouth of the right corridor
-START_C = {"guide_xy": (26.6, 12.6), "visitor_xy": (27.4, 12.6)}
+START_C = Start((26.6, 12.6), (27.4, 12.6))
 #: Fig. 5a-c: "the robot is allowed to move 1.8 m around its initial position"
 SHORT_LEASH = GuideModel(max_range_m=1.8)
 
@@ -33,7 +33,7 @@ def _score(mall: Planner, landmark: str, xy: tuple[float, float], eye_height_m: 
 def test_fig5a_corridor_signboard_is_pointed_when_the_shop_is_out_of_sight(mall: Planner) -> None:
     """Fig. 5a: from the hall near the left corridor, within 1.8 m, nothing of the shop itself
     is visible enough; the robot points at the left corridor's signboard."""
-    result = plan(mall, "c2", **START_A, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
+    result = plan(mall, "c2", START_A, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
     assert result.status == "ok", result.reason
     assert result.landmark == "corridor_left_sign"
     assert result.route == "corridor_left"
@@ -47,9 +47,9 @@ def test_fig5b_shop_sign_seen_from_the_hall_is_not_visible_enough(mall: Planner)
     small to point at, so the planner does not use it."""
     adult = preset(mall, "adult")
     threshold = PlannerParams().v_min_visitor / adult.acuity
-    score = _score(mall, "c2_sign_right", START_B_HALL["visitor_xy"], adult.eye_height_m)
+    score = _score(mall, "c2_sign_right", START_B_HALL.visitor_xy, adult.eye_height_m)
     assert 0.0 < score < threshold
-    result = plan(mall, "c2", **START_B_HALL, guide=SHORT_LEASH, resolution_m=RES)
+    result = plan(mall, "c2", START_B_HALL, guide=SHORT_LEASH, resolution_m=RES)
     assert result.landmark != "c2_sign_right"
     if result.status == "no_solution":
         assert result.reason and "c2_sign_right" in result.reason
@@ -58,11 +58,11 @@ def test_fig5b_shop_sign_seen_from_the_hall_is_not_visible_enough(mall: Planner)
 def test_fig5c_another_start_points_at_the_shop_sign_itself(mall: Planner) -> None:
     """Fig. 5c: same settings, agents a few steps into the right corridor: the shop's own sign
     is visible enough and pointed at directly, with the simplest directions."""
-    result = plan(mall, "c2", **START_C, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
+    result = plan(mall, "c2", START_C, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
     assert result.status == "ok", result.reason
     assert result.landmark == "c2_sign_right"
     assert result.route == "sign_right"
-    a = plan(mall, "c2", **START_A, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
+    a = plan(mall, "c2", START_A, guide=SHORT_LEASH, resolution_m=RES, prefer_start=False)
     assert a.cost_terms["t_indic_s"] > result.cost_terms["t_indic_s"]
 
 
@@ -73,7 +73,7 @@ def test_fig5d_guiding_to_where_the_shop_is_visible(mall: Planner) -> None:
     result = plan(
         mall,
         "c2",
-        **START_A,
+        START_A,
         guide=GuideModel(max_range_m=20.0),
         resolution_m=RES,
         prefer_start=False,
@@ -83,13 +83,13 @@ def test_fig5d_guiding_to_where_the_shop_is_visible(mall: Planner) -> None:
     assert result.status == "ok", result.reason
     assert result.landmark in ("c2_front_left", "c2_sign_right")
     assert result.guiding
-    assert walked_m(result, START_A["visitor_xy"]) >= 1.0
+    assert walked_m(result, START_A) >= 1.0
     assert result.visitor is not None
     eye = preset(mall, "adult").eye_height_m
     assert _score(mall, result.landmark, (result.visitor.x, result.visitor.y), eye) >= 0.5
 
 
-def _two_routes(mall: Planner, *, start: dict[str, tuple[float, float]]) -> PlanRequest:
+def _two_routes(mall: Planner, *, start: Start) -> PlanRequest:
     """c2 by either corridor's signboard: same directions, different exits (§V-E)."""
     spec = mall.scenario.destination("c2")
     exits = {r.name: r.exit for r in spec.routes}
@@ -112,8 +112,8 @@ def _two_routes(mall: Planner, *, start: dict[str, tuple[float, float]]) -> Plan
         ),
     ]
     return PlanRequest(
-        guide=Point2(x=start["guide_xy"][0], y=start["guide_xy"][1]),
-        visitor=Point2(x=start["visitor_xy"][0], y=start["visitor_xy"][1]),
+        guide=Point2(x=start.guide_xy[0], y=start.guide_xy[1]),
+        visitor=Point2(x=start.visitor_xy[0], y=start.visitor_xy[1]),
         destination=Point2(x=spec.position[0], y=spec.position[1]),
         landmarks=routes,
         visitor_model=preset(mall, "adult"),
@@ -125,12 +125,12 @@ def _two_routes(mall: Planner, *, start: dict[str, tuple[float, float]]) -> Plan
 @pytest.mark.parametrize(
     ("start", "expected"),
     [
-        ({"guide_xy": (18.0, 7.6), "visitor_xy": (18.0, 6.8)}, "by_left"),
-        ({"guide_xy": (22.0, 7.6), "visitor_xy": (22.0, 6.8)}, "by_right"),
+        (Start((18.0, 7.6), (18.0, 6.8)), "by_left"),
+        (Start((22.0, 7.6), (22.0, 6.8)), "by_right"),
     ],
 )
 def test_sec5e_the_cheaper_of_two_routes_is_chosen_and_named(
-    mall: Planner, start: dict[str, tuple[float, float]], expected: str
+    mall: Planner, start: Start, expected: str
 ) -> None:
     """§V-E: planning each route alone and both together: the joint plan is the cheaper of the
     two and its result names that route."""
@@ -156,8 +156,7 @@ def test_every_shop_gets_a_plan_from_the_base_with_defaults(mall: Planner) -> No
         result = plan(
             mall,
             dest.name,
-            guide_xy=(base.x, base.y),
-            visitor_xy=(base.x + 0.8, base.y),
+            Start((base.x, base.y), (base.x + 0.8, base.y)),
             resolution_m=RES,
         )
         assert result.status == "ok", f"{dest.name}: {result.reason}"
