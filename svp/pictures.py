@@ -32,6 +32,7 @@ import trimesh
 from matplotlib import colors as mcolors
 from matplotlib import patheffects
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrowPatch, Polygon
@@ -54,6 +55,8 @@ from svp.scenario import Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
+#: Margin around the agents in the plan's close-up (m).
+CLOSE_UP_MARGIN_M = 2.0
 #: Height above the floor of the cut that draws the floor plan (walls, not tables or signs).
 FLOOR_PLAN_CUT_M = 1.0
 #: Size of a perspective view (4:3, like a camera).
@@ -139,8 +142,9 @@ def draw_floor_plan(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> No
         ax.add_collection(LineCollection(list(segs), colors="#202020", linewidths=1.2, zorder=2))
 
 
-def draw_landmarks(ax: Axes, scenario: Scenario, *, pointed: str | None) -> None:
-    """Every landmark's footprint, labelled; the pointed one in red."""
+def draw_landmarks(ax: Axes, scenario: Scenario, *, pointed: str | None) -> list[Label]:
+    """Every landmark's footprint, the pointed one in red; their labels, to place last."""
+    labels: list[Label] = []
     for lm in scenario.landmarks:
         colour = POINTED_COLOUR if lm.name == pointed else LANDMARK_COLOUR
         foot = landmark_footprint(lm.mesh)
@@ -148,17 +152,95 @@ def draw_landmarks(ax: Axes, scenario: Scenario, *, pointed: str | None) -> None
             Polygon(foot, closed=True, facecolor=colour, edgecolor=colour, lw=2.0, zorder=4)
         )
         c = lm.center
-        ax.annotate(
-            lm.name,
-            xy=(c[0], c[1]),
-            xytext=(6, 6),
-            textcoords="offset points",
-            fontsize=9,
-            color=colour,
-            fontweight="bold" if lm.name == pointed else "normal",
-            path_effects=_halo(),
-            zorder=9,
+        label = Label(
+            text=lm.name, x=float(c[0]), y=float(c[1]), colour=colour, bold=lm.name == pointed
         )
+        if lm.name == pointed:
+            labels.insert(0, label)  # placed first: it gets the best spot
+        else:
+            labels.append(label)
+    return labels
+
+
+@dataclass(frozen=True, kw_only=True)
+class Label:
+    """A text to put next to a point of a map."""
+
+    text: str
+    x: float
+    y: float
+    colour: str
+    bold: bool = False
+
+
+#: Where a label may go around its point: (dx, dy) in points, horizontal and vertical anchor.
+_LABEL_SPOTS: tuple[tuple[float, float, str, str], ...] = (
+    (6, 6, "left", "bottom"),
+    (-6, 6, "right", "bottom"),
+    (6, -6, "left", "top"),
+    (-6, -6, "right", "top"),
+    (0, 9, "center", "bottom"),
+    (0, -9, "center", "top"),
+    (10, 0, "left", "center"),
+    (-10, 0, "right", "center"),
+)
+
+
+def place_labels(fig: Figure, ax: Axes, labels: Sequence[Label]) -> None:
+    """Put each label at the first spot around its point that overlaps no label placed before.
+
+    Needs the figure laid out (drawn once) so text extents are final; a label that finds no
+    free spot near its point goes farther, with a leader line.
+    """
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    placed: list[Any] = []
+    x0, x1 = sorted(ax.get_xlim())
+    y0, y1 = sorted(ax.get_ylim())
+    for label in labels:
+        if not (x0 <= label.x <= x1 and y0 <= label.y <= y1):
+            continue
+        best: Any = None
+        best_overlap = math.inf
+        for scale in (1.0, 3.0):
+            for dx, dy, ha, va in _LABEL_SPOTS:
+                text = ax.annotate(
+                    label.text,
+                    xy=(label.x, label.y),
+                    xytext=(dx * scale, dy * scale),
+                    textcoords="offset points",
+                    ha=ha,
+                    va=va,
+                    fontsize=8.5 if not label.bold else 9.5,
+                    color=label.colour,
+                    fontweight="bold" if label.bold else "normal",
+                    path_effects=_halo(),
+                    zorder=11,
+                    arrowprops=(
+                        {"arrowstyle": "-", "color": label.colour, "lw": 0.7}
+                        if scale > 1.0
+                        else None
+                    ),
+                )
+                box = text.get_window_extent(renderer).padded(1.5)
+                overlap = sum(_area(box, other) for other in placed)
+                if overlap < best_overlap:
+                    if best is not None:
+                        best[0].remove()
+                    best, best_overlap = (text, box), overlap
+                else:
+                    text.remove()
+                if best_overlap == 0.0:
+                    break
+            if best_overlap == 0.0:
+                break
+        assert best is not None
+        placed.append(best[1])
+
+
+def _area(a: Any, b: Any) -> float:
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return float(w * h) if w > 0 and h > 0 else 0.0
 
 
 def _add_scale_bar(ax: Axes, span_m: float) -> None:
@@ -203,10 +285,10 @@ def _setup_map_axes(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> fl
     return max(xmax - xmin, ymax - ymin)
 
 
-def _map_figure(scenario: Scenario, *, legend_room: bool) -> tuple[Figure, Axes]:
+def _map_figure(scenario: Scenario) -> tuple[Figure, Axes]:
     xmin, ymin, xmax, ymax = scenario.bounds_xy
     aspect = max(ymax - ymin, 1.0) / max(xmax - xmin, 1.0)
-    width_in = 11.0 if legend_room else 9.0
+    width_in = 9.0
     map_width_in = 8.0
     height_in = float(np.clip(map_width_in * aspect + 1.5, 4.5, 11.0))
     fig = Figure(figsize=(width_in, height_in), dpi=110, layout="constrained")
@@ -252,13 +334,14 @@ def draw_plan(
     navgrid: NavGrid | None,
     request: PlanRequest,
     result: PlanResult,
-) -> None:
-    """Everything of the plan on one map axes (legend entries carry labels)."""
+    arrow_m: float | None = None,
+) -> list[Label]:
+    """Everything of the plan on one map axes; returns the landmark labels to place last."""
     span = _setup_map_axes(ax, scenario, navgrid)
     draw_floor_plan(ax, scenario, navgrid)
     pointed = result.landmark
-    draw_landmarks(ax, scenario, pointed=pointed)
-    arrow_m = max(0.5, span / 40.0)
+    labels = draw_landmarks(ax, scenario, pointed=pointed)
+    arrow_m = max(0.5, span / 40.0) if arrow_m is None else arrow_m
     g0, v0 = request.guide.as_tuple(), request.visitor.as_tuple()
     dest = request.destination.as_tuple()
     route = _chosen_route(request, result)
@@ -368,9 +451,101 @@ def draw_plan(
         label="visitor start",
     )
     ax.scatter(*dest, s=260, marker="*", color="black", zorder=9, label="destination")
-    _add_scale_bar(ax, span)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, framealpha=0.95)
-    ax.set_title(_plan_title(request, result), fontsize=11)
+    return labels
+
+
+def close_up_box(
+    scenario: Scenario, request: PlanRequest, result: PlanResult
+) -> tuple[float, float, float, float] | None:
+    """(xmin, ymin, xmax, ymax) around the agents (and the pointed landmark when near), or
+    None when that region is not much smaller than the map (no close-up needed)."""
+    pts = [request.guide.as_tuple(), request.visitor.as_tuple()]
+    if result.guide is not None and result.visitor is not None:
+        pts += [result.guide.as_tuple(), result.visitor.as_tuple()]
+    xy = np.asarray(pts)
+    if result.landmark is not None:
+        c = scenario.landmark(result.landmark).center[:2]
+        if float(np.linalg.norm(c - xy[-1])) < 8.0:
+            xy = np.vstack([xy, c])
+    margin = CLOSE_UP_MARGIN_M
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+    side = float(max(hi - lo))
+    mid = (lo + hi) / 2.0
+    lo, hi = mid - side / 2.0, mid + side / 2.0
+    bx0, by0, bx1, by1 = scenario.bounds_xy
+    if side > 0.45 * max(bx1 - bx0, by1 - by0):
+        return None
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def write_plan_picture(
+    path: Path,
+    *,
+    scenario: Scenario,
+    navgrid: NavGrid | None,
+    request: PlanRequest,
+    result: PlanResult,
+) -> Path:
+    """Fig. 5: the plan over the whole map, and a close-up on the agents when the map is big."""
+    box = close_up_box(scenario, request, result)
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    aspect = max(ymax - ymin, 1.0) / max(xmax - xmin, 1.0)
+    map_w_in = 8.5
+    height_in = float(np.clip(map_w_in * aspect + 2.2, 5.0, 12.0))
+    width_in = map_w_in + (height_in - 1.5 if box is not None else 0.0) + 0.6
+    fig = Figure(figsize=(width_in, height_in), dpi=110, layout="constrained")
+    if box is None:
+        axes = [fig.add_subplot(1, 1, 1)]
+    else:
+        grid = fig.add_gridspec(1, 2, width_ratios=[map_w_in, height_in - 1.5])
+        axes = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])]
+    span = max(xmax - xmin, ymax - ymin)
+    panels: list[tuple[Axes, list[Label]]] = []
+    labels = draw_plan(axes[0], scenario=scenario, navgrid=navgrid, request=request, result=result)
+    _add_scale_bar(axes[0], span)
+    panels.append((axes[0], labels))
+    if box is not None:
+        close = axes[1]
+        side = box[2] - box[0]
+        labels = draw_plan(
+            close,
+            scenario=scenario,
+            navgrid=navgrid,
+            request=request,
+            result=result,
+            arrow_m=side / 10.0,
+        )
+        close.set_xlim(box[0], box[2])
+        close.set_ylim(box[1], box[3])
+        close.set_title("close-up", fontsize=10)
+        _add_scale_bar(close, side)
+        axes[0].add_patch(
+            Polygon(
+                [(box[0], box[1]), (box[2], box[1]), (box[2], box[3]), (box[0], box[3])],
+                closed=True,
+                fill=False,
+                edgecolor="black",
+                lw=1.0,
+                ls=(0, (4, 3)),
+                zorder=12,
+            )
+        )
+        panels.append((close, labels))
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncols=4, fontsize=9, frameon=False)
+    fig.suptitle(_plan_title(request, result), fontsize=11)
+    _finish_with_labels(fig, panels)
+    fig.savefig(path, bbox_inches="tight")
+    return path
+
+
+def _finish_with_labels(fig: Figure, panels: Sequence[tuple[Axes, Sequence[Label]]]) -> None:
+    """Lay the figure out, freeze that layout, then place the labels where they fit."""
+    FigureCanvasAgg(fig)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
+    for ax, labels in panels:
+        place_labels(fig, ax, labels)
 
 
 def _chosen_route(request: PlanRequest, result: PlanResult) -> Any:
@@ -388,7 +563,7 @@ def _plan_title(request: PlanRequest, result: PlanResult) -> str:
     terms = ", ".join(f"{k} {result.cost_terms[k]:.1f}" for k in shown)
     guiding = "guiding" if result.guiding else "no guiding"
     cost = f"{result.cost:.2f}" if result.cost is not None else "?"
-    return f"Point at {result.landmark} ({guiding}); cost {cost}\n{_wrap(terms, 100)}"
+    return f"Point at {result.landmark} ({guiding}); cost {cost}\n{_wrap(terms, 130)}"
 
 
 def _wrap(text: str, width: int) -> str:
@@ -448,19 +623,23 @@ def _uniform_colour(mesh: trimesh.Trimesh) -> tuple[float, float, float, float] 
 
 def _role_colours(scenario: Scenario) -> dict[str, tuple[float, float, float, float]]:
     """A colour for each mesh node: its own, else floor / wall / a landmark palette colour."""
+    # Scenario.mesh is the nodes concatenated in order: each node's first face tells its owner
     owner: dict[str, int] = {}
-    for lm in scenario.landmarks:
-        for node in scenario._landmark_nodes[lm.name]:
-            owner[node] = lm.index
+    first_face = 0
+    for node, mesh in scenario.node_meshes.items():
+        index = int(scenario.face_landmark[first_face])
+        if index >= 0:
+            owner[node] = index
+        first_face += len(mesh.faces)
     out: dict[str, tuple[float, float, float, float]] = {}
     for node, mesh in scenario.node_meshes.items():
         own = _uniform_colour(mesh)
-        if own is not None:
+        if node not in owner and float(mesh.bounds[1, 2]) <= scenario.floor_z + 0.05:
+            out[node] = FLOOR_RGBA  # always: a floor the colour of the walls hides the corners
+        elif own is not None:
             out[node] = own
         elif node in owner:
             out[node] = mcolors.to_rgba(LANDMARK_PALETTE[owner[node] % len(LANDMARK_PALETTE)])
-        elif float(mesh.bounds[1, 2]) <= scenario.floor_z + 0.05:
-            out[node] = FLOOR_RGBA
         else:
             out[node] = WALL_RGBA
     return out
@@ -722,7 +901,7 @@ def write_slice_picture(
 ) -> Path:
     """Fig. 3: where a landmark is visible from, at one eye height, over the floor plan."""
     scores, how = slice_scores(visgrid, landmark, eye_height_m)
-    fig, ax = _map_figure(scenario, legend_room=False)
+    fig, ax = _map_figure(scenario)
     span = _setup_map_axes(ax, scenario, navgrid)
     draw_floor_plan(ax, scenario, navgrid)
     visible = scores > 0.0
@@ -748,7 +927,7 @@ def write_slice_picture(
         bar.set_label(
             f"visibility score (log scale; 1 = a 10°×10° patch, {VISIBILITY_UNIT_SR:.4f} sr)"
         )
-    draw_landmarks(ax, scenario, pointed=landmark)
+    labels = draw_landmarks(ax, scenario, pointed=landmark)
     lm = scenario.landmark(landmark)
     c = lm.center
     # the paper's white ring and arrow, the arrow coming from the middle of the map
@@ -775,6 +954,7 @@ def write_slice_picture(
         f"{seen} cells see it; transparent: not visible; {backend} backend",
         fontsize=11,
     )
+    _finish_with_labels(fig, [(ax, labels)])
     fig.savefig(path, bbox_inches="tight")
     return path
 
@@ -859,11 +1039,11 @@ def write_plan_pictures(
     if navgrid is None:
         navgrid = _navgrid_for(scenario, request)
     written: list[Path] = []
-    fig, ax = _map_figure(scenario, legend_room=True)
-    draw_plan(ax, scenario=scenario, navgrid=navgrid, request=request, result=result)
-    path = out / "plan.png"
-    fig.savefig(path, bbox_inches="tight")
-    written.append(path)
+    written.append(
+        write_plan_picture(
+            out / "plan.png", scenario=scenario, navgrid=navgrid, request=request, result=result
+        )
+    )
 
     name = _landmark_for_views(request, result)
     index = scenario.landmark(name).index
