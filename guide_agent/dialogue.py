@@ -1,0 +1,427 @@
+"""A simulated dialogue: asks the robot the way, prints what it says and answers its questions.
+
+Scripted (a list of destinations asked in turn, a list of answers) for tests and the demo, or
+interactive from the keyboard. Requests go out one at a time: the next one only after the
+previous one's TaskResult, as a queue of visitors at a desk would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from guide_agent.keys import AGENT, DIALOGUE, Keys
+from guide_agent.messages import AnswerAct, GuidanceRequest, TaskResult, Utterance, VisitorAnswer
+from guide_agent.transport import decode
+
+log = logging.getLogger(__name__)
+
+_SEEN_ANSWERS: tuple[AnswerAct, ...] = ("seen", "not_seen")
+_FOLLOW_ANSWERS: tuple[AnswerAct, ...] = ("yes", "no")
+
+
+def format_utterance(utterance: Utterance) -> str:
+    """One readable line for what the robot said."""
+    extra = f" ({utterance.landmark})" if utterance.landmark else ""
+    if utterance.target is not None:
+        extra += f" -> ({utterance.target.x:.2f}, {utterance.target.y:.2f})"
+    text = " ".join(utterance.text.split())
+    return f"robot [{utterance.act}]{extra}: {text}"
+
+
+def format_result(result: TaskResult) -> str:
+    """One readable line for a task's outcome."""
+    parts = [f"result {result.request_id}: {result.outcome}"]
+    if result.landmark:
+        parts.append(f"landmark {result.landmark}")
+    if result.reason:
+        parts.append(f"reason: {' '.join(result.reason.split())}")
+    return ", ".join(parts)
+
+
+def wait_for_match(publisher: zenoh.Publisher, *, timeout_s: float, stop: threading.Event) -> bool:
+    """Wait until a subscriber matches ``publisher`` (a message sent before is lost)."""
+    deadline = time.monotonic() + timeout_s
+    while not stop.is_set():
+        # zenoh's stubs type matching_status as bool; it is a MatchingStatus object
+        if getattr(publisher.matching_status, "matching", False):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        stop.wait(0.01)
+    return False
+
+
+def wait_for_token(
+    session: zenoh.Session, key: str, *, timeout_s: float, stop: threading.Event | None = None
+) -> bool:
+    """Wait until a liveliness token matching ``key`` is alive.
+
+    A process declares its token after its subscribers, and Zenoh keeps declarations in
+    order, so a peer's token means its subscribers are known here too (a publisher's
+    matching status alone may be met by some other process's wildcard subscriber)."""
+    deadline = time.monotonic() + timeout_s
+    stop = stop if stop is not None else threading.Event()
+    while not stop.is_set():
+        replies = session.liveliness().get(key, timeout=0.5)
+        if any(reply.ok is not None for reply in replies):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        stop.wait(0.02)
+    return False
+
+
+class ScriptedDialogue:
+    """Asks for each destination in turn and answers from a script.
+
+    ``check_seen`` takes the next scripted answer if it is ``seen``/``not_seen`` (default
+    ``seen``); ``ask_to_follow`` takes it if it is ``yes``/``no`` (default ``yes``).
+    """
+
+    def __init__(
+        self,
+        *,
+        session: zenoh.Session,
+        keys: Keys,
+        requests: list[str],
+        answers: list[str],
+        visitor_id: str = "visitor",
+        pause_s: float = 0.2,
+        agent_wait_s: float = 10.0,
+        on_line: Callable[[str], None] | None = None,
+    ) -> None:
+        """``pause_s``: wall time between one result and the next request (the next visitor
+        steps up); ``agent_wait_s``: how long to wait for the agent's subscribers;
+        ``on_line``: called with a readable line for every utterance and result."""
+        bad = [a for a in answers if a not in (*_SEEN_ANSWERS, *_FOLLOW_ANSWERS)]
+        if bad:
+            raise ValueError(f"unknown answer {bad[0]!r}: expected seen, not_seen, yes or no")
+        self.session = session
+        self.keys = keys
+        self.requests = list(requests)
+        self.visitor_id = visitor_id
+        self.pause_s = pause_s
+        self.agent_wait_s = agent_wait_s
+        self.on_line = on_line
+        self._answers: list[AnswerAct] = list(answers)  # type: ignore[arg-type]
+        self.transcript: list[Utterance] = []
+        self.results: list[TaskResult] = []
+        self.sent: list[GuidanceRequest] = []
+        self.error: str | None = None
+        self._events: queue.SimpleQueue[Utterance | TaskResult | None] = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._handles: list[Any] = []
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Subscribe, declare the liveliness token and start sending the requests."""
+        if self._thread is not None:
+            return
+        k = self.keys
+        self._handles.append(self.session.declare_subscriber(k.dialogue_say, self._on_say))
+        self._handles.append(self.session.declare_subscriber(k.task_result, self._on_result))
+        self._handles.append(self.session.liveliness().declare_token(k.alive(DIALOGUE)))
+        self._thread = threading.Thread(target=self._work, name="dialogue", daemon=True)
+        self._thread.start()
+
+    def wait(self, timeout_s: float) -> list[TaskResult]:
+        """The results so far, once every request has one or ``timeout_s`` has passed."""
+        self._done.wait(timeout_s)
+        with self._lock:
+            return list(self.results)
+
+    def finished(self, timeout_s: float) -> bool:
+        """True once every request has its result (or the script gave up)."""
+        return self._done.wait(timeout_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._events.put(None)
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for handle in reversed(self._handles):
+            try:
+                handle.undeclare()
+            except Exception as exc:
+                log.debug("undeclare failed: %s", exc)
+        self._handles.clear()
+
+    def __enter__(self) -> ScriptedDialogue:
+        self.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.stop()
+
+    @property
+    def lines(self) -> list[str]:
+        """What the robot said, one readable line each."""
+        with self._lock:
+            return [format_utterance(u) for u in self.transcript]
+
+    # -- Zenoh callbacks: decode and queue ---------------------------------------------------
+
+    def _on_say(self, sample: zenoh.Sample) -> None:
+        u = decode(Utterance, sample.payload.to_bytes(), key=str(sample.key_expr))
+        if u is not None:
+            self._events.put(u)
+
+    def _on_result(self, sample: zenoh.Sample) -> None:
+        r = decode(TaskResult, sample.payload.to_bytes(), key=str(sample.key_expr))
+        if r is not None:
+            self._events.put(r)
+
+    # -- the script ---------------------------------------------------------------------------
+
+    def _next_answer(self, allowed: tuple[AnswerAct, ...], default: AnswerAct) -> AnswerAct:
+        if self._answers and self._answers[0] in allowed:
+            return self._answers.pop(0)
+        return default
+
+    def _work(self) -> None:
+        k = self.keys
+        pub_request = self.session.declare_publisher(k.dialogue_request)
+        pub_answer = self.session.declare_publisher(k.dialogue_answer)
+        try:
+            if not (
+                wait_for_token(
+                    self.session, k.alive(AGENT), timeout_s=self.agent_wait_s, stop=self._stop
+                )
+                and wait_for_match(pub_request, timeout_s=self.agent_wait_s, stop=self._stop)
+                and wait_for_match(pub_answer, timeout_s=self.agent_wait_s, stop=self._stop)
+            ):
+                if not self._stop.is_set():
+                    self.error = f"no agent listening on {k.dialogue_request}"
+                    log.warning("%s after %.1f s", self.error, self.agent_wait_s)
+                return
+            for i, destination in enumerate(self.requests):
+                if self._stop.is_set():
+                    return
+                if i > 0 and self.pause_s > 0.0:
+                    self._stop.wait(self.pause_s)
+                request = GuidanceRequest(
+                    request_id=f"{self.visitor_id}-{i + 1}-{uuid.uuid4().hex[:8]}",
+                    visitor_id=self.visitor_id,
+                    destination=destination,
+                )
+                with self._lock:
+                    self.sent.append(request)
+                log.info("asking the way to %s (%s)", destination, request.request_id)
+                pub_request.put(request.to_bytes())
+                if not self._serve(request, pub_answer):
+                    return
+        finally:
+            self._done.set()
+            pub_request.undeclare()
+            pub_answer.undeclare()
+
+    def _serve(self, request: GuidanceRequest, pub_answer: zenoh.Publisher) -> bool:
+        """Answer the robot until this request's result comes; False when stopped."""
+        while True:
+            event = self._events.get()
+            if event is None:
+                return False
+            if isinstance(event, TaskResult):
+                self._emit(format_result(event))
+                if event.request_id == request.request_id:
+                    with self._lock:
+                        self.results.append(event)
+                    return True
+                continue
+            with self._lock:
+                self.transcript.append(event)
+            self._emit(format_utterance(event))
+            if event.request_id != request.request_id:
+                continue
+            answer: AnswerAct | None = None
+            if event.act == "check_seen":
+                answer = self._next_answer(_SEEN_ANSWERS, "seen")
+            elif event.act == "ask_to_follow":
+                answer = self._next_answer(_FOLLOW_ANSWERS, "yes")
+            if answer is not None:
+                log.info("visitor answers %s", answer)
+                pub_answer.put(VisitorAnswer(request_id=request.request_id, act=answer).to_bytes())
+
+    def _emit(self, line: str) -> None:
+        if self.on_line is not None:
+            self.on_line(line)
+
+
+# --- interactive -----------------------------------------------------------------------------
+
+_KEYBOARD_ANSWERS: dict[str, AnswerAct] = {
+    "y": "yes",
+    "yes": "yes",
+    "n": "no",
+    "no": "no",
+    "s": "seen",
+    "seen": "seen",
+    "ns": "not_seen",
+    "not_seen": "not_seen",
+    "not seen": "not_seen",
+}
+
+
+def run_interactive(*, session: zenoh.Session, keys: Keys, visitor_id: str) -> int:
+    """Type a destination to ask the way; answer the robot's questions with y/n."""
+    pending: dict[str, Utterance] = {}
+    lock = threading.Lock()
+
+    def on_say(sample: zenoh.Sample) -> None:
+        u = decode(Utterance, sample.payload.to_bytes(), key=str(sample.key_expr))
+        if u is None:
+            return
+        print(format_utterance(u), flush=True)
+        if u.act in ("check_seen", "ask_to_follow"):
+            with lock:
+                pending["question"] = u
+            hint = "seen? [y/n]" if u.act == "check_seen" else "follow? [y/n]"
+            print(hint, flush=True)
+
+    def on_result(sample: zenoh.Sample) -> None:
+        r = decode(TaskResult, sample.payload.to_bytes(), key=str(sample.key_expr))
+        if r is not None:
+            with lock:
+                pending.clear()
+            print(format_result(r), flush=True)
+            print("where to? (a destination name, or quit)", flush=True)
+
+    handles: list[Any] = [
+        session.declare_subscriber(keys.dialogue_say, on_say),
+        session.declare_subscriber(keys.task_result, on_result),
+        session.liveliness().declare_token(keys.alive(DIALOGUE)),
+    ]
+    pub_request = session.declare_publisher(keys.dialogue_request)
+    pub_answer = session.declare_publisher(keys.dialogue_answer)
+    print("where to? (a destination name, or quit)", flush=True)
+    n = 0
+    try:
+        for raw in sys.stdin:
+            line = raw.strip()
+            if not line:
+                continue
+            if line in ("quit", "exit", "q"):
+                break
+            with lock:
+                question = pending.pop("question", None)
+            if question is not None:
+                act = _KEYBOARD_ANSWERS.get(line.lower())
+                if question.act == "check_seen" and act in ("yes", "no"):
+                    act = "seen" if act == "yes" else "not_seen"
+                if act is None:
+                    print("answer y or n", flush=True)
+                    with lock:
+                        pending["question"] = question
+                    continue
+                pub_answer.put(VisitorAnswer(request_id=question.request_id, act=act).to_bytes())
+                continue
+            n += 1
+            request = GuidanceRequest(
+                request_id=f"{visitor_id}-{n}-{uuid.uuid4().hex[:8]}",
+                visitor_id=visitor_id,
+                destination=line,
+            )
+            pub_request.put(request.to_bytes())
+    finally:
+        pub_request.undeclare()
+        pub_answer.undeclare()
+        for handle in reversed(handles):
+            handle.undeclare()
+    return 0
+
+
+# --- command line ------------------------------------------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from guide_agent.cli import add_zenoh_arguments
+    from guide_agent.sim import LEAF_LISTEN
+
+    parser.add_argument(
+        "--destination",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a destination to ask for (repeatable: asked in turn)",
+    )
+    parser.add_argument(
+        "--answer",
+        action="append",
+        default=[],
+        metavar="ANSWER",
+        choices=["seen", "not_seen", "yes", "no"],
+        help="next scripted answer (repeatable; check_seen defaults to seen, ask_to_follow to yes)",
+    )
+    parser.add_argument("--visitor-id", default="visitor", help="the visitor's id")
+    parser.add_argument(
+        "--interactive", action="store_true", help="read destinations and answers from the keyboard"
+    )
+    parser.add_argument(
+        "--timeout-s",
+        type=float,
+        default=300.0,
+        metavar="T",
+        help="give up waiting for the results after T seconds (default 300)",
+    )
+    add_zenoh_arguments(parser, default_listen=LEAF_LISTEN)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``guide-agent dialogue``: exit 0 when every request succeeded, 1 otherwise."""
+    from guide_agent.sim import StopSignal, connect_options
+    from guide_agent.transport import open_session
+
+    if not args.interactive and not args.destination:
+        raise ValueError("give at least one --destination NAME, or --interactive")
+    if not args.timeout_s > 0.0:
+        raise ValueError("--timeout-s must be > 0")
+    keys = Keys(args.robot)
+    session = open_session(connect_options(args))
+    try:
+        if args.interactive:
+            return run_interactive(session=session, keys=keys, visitor_id=args.visitor_id)
+        dialogue = ScriptedDialogue(
+            session=session,
+            keys=keys,
+            requests=args.destination,
+            answers=args.answer,
+            visitor_id=args.visitor_id,
+            on_line=lambda line: print(line, flush=True),
+        )
+        with StopSignal() as stopped:
+            dialogue.start()
+            deadline = time.monotonic() + args.timeout_s
+            while not stopped.is_set() and time.monotonic() < deadline:
+                if dialogue.finished(0.1):
+                    break
+            dialogue.stop()
+        results = dialogue.results
+        if dialogue.error:
+            print(f"dialogue: {dialogue.error}", file=sys.stderr)
+        elif len(results) < len(args.destination) and not stopped.is_set():
+            print(
+                f"dialogue: {len(results)} of {len(args.destination)} results after "
+                f"{args.timeout_s:g} s",
+                file=sys.stderr,
+            )
+        ok = len(results) == len(args.destination) and all(
+            r.outcome == "succeeded" for r in results
+        )
+        return 0 if ok else 1
+    finally:
+        session.close()

@@ -1,0 +1,126 @@
+"""A small information hall built in code, for the sim and the whole task flow.
+
+Plan view (z up, metres; the base desk at the origin)::
+
+    y=5  +-------------------------------------------+
+         |   NorthSign                                |
+         |                                            |
+      W  |  base(0,0) visitor(0.75,0)  |              E   EastSign on the east wall,
+      e  |                             | partition     a   hidden from the desk by the
+      s  +-gap-+====== railing 1.2 m ==+ (x=2, full)   s   partition: seeing it needs
+      t  |     SouthSign (low wall)    |               t   guiding around its north end
+    y=-5 +-------------------------------------------+
+        x=-2                          x=2            x=12
+
+* ``cafe``: WestSign is on the west wall straight behind the robot, seen from the desk
+  (no guiding); its second route uses NorthSign (a fallback).
+* ``exit``: only EastSign, hidden by the partition: the visitor must be guided.
+* ``library``: SouthSign, behind a 1.2 m railing: an adult (eye 1.7 m) sees it over the
+  railing, a child (eye 1.1 m) has to go round to the gap at the west end.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.svp.scenes import box, floor_box, make_scene, sign
+
+HALL_X = (-2.0, 12.0)
+HALL_Y = (-5.0, 5.0)
+BASE_XY = (0.0, 0.0)
+WALL_H_M = 2.5
+
+DESTINATIONS: list[dict[str, object]] = [
+    {
+        "name": "cafe",
+        "position": [-1.5, 3.5],
+        "routes": [
+            {
+                "landmark": "west_sign",
+                "route_duration_s": 4.0,
+                "route_complexity": 1,
+                "text": "The cafe is right under that sign.",
+            },
+            {
+                "landmark": "north_sign",
+                "route_duration_s": 8.0,
+                "route_complexity": 2,
+                "text": "Walk to that sign, then turn left: the cafe is there.",
+            },
+        ],
+    },
+    {
+        "name": "exit",
+        "position": [11.5, -3.0],
+        "routes": [
+            {
+                "landmark": "east_sign",
+                "route_duration_s": 6.0,
+                "route_complexity": 1,
+                "text": "Walk to the big sign at the end of the hall: the exit is below it.",
+            }
+        ],
+    },
+    {
+        "name": "library",
+        "position": [0.0, -4.0],
+        "routes": [
+            {
+                "landmark": "south_sign",
+                "route_duration_s": 5.0,
+                "route_complexity": 1,
+                "text": "The library is behind the railing, under that sign.",
+            }
+        ],
+    },
+]
+
+VISITOR_PRESETS = """
+[[visitors]]
+name = "adult"
+eye_height_m = 1.7
+speed_mps = 0.9
+
+[[visitors]]
+name = "child"
+eye_height_m = 1.1
+speed_mps = 0.6
+"""
+
+
+def make_hall(tmp_path: Path, *, resolution_m: float = 0.4) -> Path:
+    """Write the hall as a scenario folder under ``tmp_path`` and return it."""
+    x0, x1 = HALL_X
+    y0, y1 = HALL_Y
+    t = 0.1
+    boxes = [
+        floor_box(x0, y0, x1, y1),
+        box("WallWest", (x0 - t, y0 - t, 0.0), (x0, y1 + t, WALL_H_M)),
+        box("WallEast", (x1, y0 - t, 0.0), (x1 + t, y1 + t, WALL_H_M)),
+        box("WallSouth", (x0, y0 - t, 0.0), (x1, y0, WALL_H_M)),
+        box("WallNorth", (x0, y1, 0.0), (x1, y1 + t, WALL_H_M)),
+        box("Partition", (1.95, y0, 0.0), (2.05, 0.5, WALL_H_M)),
+        box("Railing", (-0.8, -1.05, 0.0), (1.95, -0.95, 1.2)),
+        sign("WestSign", center=(x0 + 0.03, 0.0, 1.8), size=(0.05, 2.0, 1.0)),
+        sign("NorthSign", center=(0.5, y1 - 0.03, 1.8), size=(2.0, 0.05, 1.0)),
+        sign("EastSign", center=(x1 - 0.03, -3.0, 1.8), size=(0.05, 3.0, 1.5)),
+        sign("SouthSign", center=(0.0, y0 + 0.03, 1.7), size=(3.0, 0.05, 1.2)),
+    ]
+    root = make_scene(
+        tmp_path,
+        boxes=boxes,
+        landmarks={
+            "west_sign": ["WestSign"],
+            "north_sign": ["NorthSign"],
+            "east_sign": ["EastSign"],
+            "south_sign": ["SouthSign"],
+        },
+        name="hall",
+        resolution_m=resolution_m,
+        eye_heights_m=(1.1, 1.25, 1.7),
+        base_xy=BASE_XY,
+        destinations=DESTINATIONS,
+    )
+    toml = root / "scenario.toml"
+    toml.write_text(toml.read_text() + VISITOR_PRESETS)
+    return root
