@@ -13,7 +13,9 @@ import logging
 import sys
 from pathlib import Path
 
-from guide_agent.transport import DEFAULT_LISTEN, ZenohOptions
+from pydantic import BaseModel
+
+from guide_agent.transport import ZenohOptions
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -35,29 +37,51 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_listen: str 
         metavar="ENDPOINT",
         help=f"endpoint to listen on (repeatable; default {default_listen or 'none'})",
     )
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint of a peer or router to connect to (repeatable)")
-    g.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
-                   help="a json5 Zenoh configuration (endpoint options still apply on top)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint of a peer or router to connect to (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a json5 Zenoh configuration (endpoint options still apply on top)",
+    )
     parser.set_defaults(_default_listen=default_listen)
 
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
-    listen = args.listen if args.listen is not None else (
-        [args._default_listen] if args._default_listen else []
+    listen = (
+        args.listen
+        if args.listen is not None
+        else ([args._default_listen] if args._default_listen else [])
     )
-    return ZenohOptions(listen=tuple(listen), connect=tuple(args.connect),
-                        config_file=args.zenoh_config)
+    return ZenohOptions(
+        listen=tuple(listen), connect=tuple(args.connect), config_file=args.zenoh_config
+    )
 
 
 def _schema(_: argparse.Namespace) -> int:
     from guide_agent import messages
 
-    models = [
-        messages.GuidanceRequest, messages.Utterance, messages.VisitorAnswer, messages.HumanState,
-        messages.TaskStatus, messages.TaskResult, messages.NavGoal, messages.NavCancel,
-        messages.NavState, messages.PointGesture, messages.GestureState,
-        messages.PlanRequest, messages.PlanResult,
+    models: list[type[BaseModel]] = [
+        messages.GuidanceRequest,
+        messages.Utterance,
+        messages.VisitorAnswer,
+        messages.HumanState,
+        messages.TaskStatus,
+        messages.TaskResult,
+        messages.NavGoal,
+        messages.NavCancel,
+        messages.NavState,
+        messages.PointGesture,
+        messages.GestureState,
+        messages.PlanRequest,
+        messages.PlanResult,
     ]
     print(json.dumps({m.__name__: m.model_json_schema() for m in models}, indent=2))
     return 0

@@ -56,7 +56,7 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
-    """Open a session; the caller must ``close()`` it (a callback holder hangs at exit otherwise)."""
+    """Open a session; the caller must ``close()`` it (callback holders hang at exit otherwise)."""
     return zenoh.open(make_config(options))
 
 

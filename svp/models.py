@@ -42,7 +42,9 @@ class Pose2(Point2):
 class VisitorModel(_Strict):
     """The human visitor (paper §IV-A.3)."""
 
-    eye_height_m: float = Field(1.6, gt=0.3, lt=2.5, description="Height of the eyes above the floor.")
+    eye_height_m: float = Field(
+        1.6, gt=0.3, lt=2.5, description="Height of the eyes above the floor."
+    )
     speed_mps: float = Field(0.8, gt=0.0, le=5.0, description="Average walking speed.")
     acuity: float = Field(
         1.0,
@@ -84,7 +86,9 @@ class GuideModel(_Strict):
 class PlannerParams(_Strict):
     """Domain parameters and weights (paper §IV-A.5, §V-B, eq. (1))."""
 
-    v_min_guide: float = Field(0.5, ge=0.0, description="V_ming: guide visibility threshold (score).")
+    v_min_guide: float = Field(
+        0.5, ge=0.0, description="V_ming: guide visibility threshold (score)."
+    )
     v_min_visitor: float = Field(
         0.5, ge=0.0, description="V_minv: visitor visibility threshold (score), before acuity."
     )
@@ -103,7 +107,9 @@ class PlannerParams(_Strict):
     )
     t_max_s: float = Field(60.0, gt=0.0, description="T_max: T_Guide + T_Return + T_Indic < T_max.")
     guiding_threshold_m: float = Field(
-        0.4, ge=0.0, description="The visitor must move at least this far for a plan to need guiding."
+        0.4,
+        ge=0.0,
+        description="The visitor must move at least this far for a plan to need guiding.",
     )
     guiding_penalty_s: float = Field(
         10.0, ge=0.0, description="Constant added to the cost when guiding is needed (§IV-B.2)."

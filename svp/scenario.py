@@ -147,7 +147,9 @@ class Scenario:
             if dest.name == name:
                 return dest
         known = ", ".join(d.name for d in self.spec.destinations)
-        raise ScenarioError(f"unknown destination {name!r} in scenario {self.name!r} (known: {known})")
+        raise ScenarioError(
+            f"unknown destination {name!r} in scenario {self.name!r} (known: {known})"
+        )
 
     def landmark_requests(self, destination: str) -> list[LandmarkRequest]:
         """The destination's routes, as the ``landmarks`` of a PlanRequest."""
@@ -158,7 +160,9 @@ class Scenario:
                 route_duration_s=route.route_duration_s,
                 route_complexity=route.route_complexity,
                 route=route.name,
-                destination=None if route.exit is None else Point2(x=route.exit[0], y=route.exit[1]),
+                destination=None
+                if route.exit is None
+                else Point2(x=route.exit[0], y=route.exit[1]),
             )
             for route in dest.routes
         ]
@@ -172,7 +176,7 @@ class Scenario:
     @cached_property
     def mesh(self) -> trimesh.Trimesh:
         """Every node merged into one mesh (the occluders, landmarks included)."""
-        return trimesh.util.concatenate(list(self.node_meshes.values()))
+        return _merge(list(self.node_meshes.values()))
 
     @cached_property
     def face_landmark(self) -> np.ndarray:
@@ -220,11 +224,19 @@ def resolve_scenario_dir(name_or_path: str | Path) -> Path:
     builtin = BUILTIN_SCENARIOS_DIR / str(name_or_path)
     if builtin.is_dir() and (builtin / "scenario.toml").is_file():
         return builtin
-    known = sorted(d.name for d in BUILTIN_SCENARIOS_DIR.glob("*/") if (d / "scenario.toml").is_file())
+    known = sorted(
+        d.name for d in BUILTIN_SCENARIOS_DIR.glob("*/") if (d / "scenario.toml").is_file()
+    )
     raise ScenarioError(
         f"unknown scenario {str(name_or_path)!r}: not a folder, nor a built-in one "
         f"(built-in: {', '.join(known) or 'none'})"
     )
+
+
+def _merge(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    merged = trimesh.util.concatenate(meshes)
+    assert isinstance(merged, trimesh.Trimesh)  # concatenating Trimesh gives a Trimesh
+    return merged
 
 
 def _match_nodes(spec: LandmarkSpec, node_names: list[str]) -> list[str]:
@@ -288,7 +300,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     landmarks = []
     for i, ls in enumerate(spec.landmarks):
         nodes = _match_nodes(ls, list(node_meshes))
-        mesh = trimesh.util.concatenate([node_meshes[n] for n in nodes])
+        mesh = _merge([node_meshes[n] for n in nodes])
         landmarks.append(Landmark(name=ls.name, index=i, mesh=mesh))
     known = set(names)
     for dest in spec.destinations:
