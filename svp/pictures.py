@@ -939,13 +939,14 @@ def write_slice_picture(
     tail = (c[0] + tail_m * towards[0], c[1] + tail_m * towards[1])
     ax.add_patch(Circle((c[0], c[1]), ring_m, fill=False, edgecolor="white", lw=2.5, zorder=10))
     ax.add_patch(Circle((c[0], c[1]), ring_m, fill=False, edgecolor="black", lw=0.8, zorder=10))
-    ax.annotate(
-        "",
-        xy=(c[0] + ring_m * towards[0], c[1] + ring_m * towards[1]),
-        xytext=tail,
-        arrowprops={"arrowstyle": "-|>", "color": "white", "lw": 2.5},
-        zorder=10,
-    )
+    for colour, width in (("white", 4.0), ("black", 1.6)):  # readable on any background
+        ax.annotate(
+            "",
+            xy=(c[0] + ring_m * towards[0], c[1] + ring_m * towards[1]),
+            xytext=tail,
+            arrowprops={"arrowstyle": "-|>", "color": colour, "lw": width},
+            zorder=10,
+        )
     _add_scale_bar(ax, span)
     backend = getattr(visgrid, "backend", "?")
     seen = int(visible.sum())
