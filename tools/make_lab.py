@@ -338,7 +338,7 @@ def destinations() -> list[dict[str, object]]:
     out.append(
         {
             "name": "meeting_room",
-            "position": [13.2, 17.0],
+            "position": [13.2, 15.8],
             "routes": [
                 _route(
                     "meeting_sign", "sign", 4.0, 1, "The meeting room is the door under that sign."

@@ -228,7 +228,8 @@ def scenario_doc() -> dict[str, object]:
         "mesh": "mall.glb",
         "up": "y",
         "floor_z": 0.0,
-        "grid": {"resolution_m": 0.4, "eye_heights_m": [1.1, 1.25, 1.6, 1.9]},
+        # 0.8 m cells, as the paper's mall (Table I); the robot's and the presets' eye heights
+        "grid": {"resolution_m": 0.8, "eye_heights_m": [1.1, 1.25, 1.6, 1.9]},
         "guide": {"base": list(BASE_XY)},
         "landmarks": landmarks,
         "destinations": destinations,

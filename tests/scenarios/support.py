@@ -33,12 +33,13 @@ def plan(
     destination: str,
     start: Start,
     *,
-    resolution_m: float,
+    resolution_m: float | None = None,
     visitor: VisitorModel | None = None,
     guide: GuideModel | None = None,
     **params: Any,
 ) -> PlanResult:
-    """Plan one of the scenario's destinations with its own routes."""
+    """Plan one of the scenario's destinations with its own routes (``resolution_m`` None: the
+    scenario's own grid resolution)."""
     request = planner.request_for(
         destination,
         guide_xy=start.guide_xy,

@@ -118,7 +118,6 @@ def test_every_destination_gets_a_plan_from_the_base_with_defaults(lab: Planner)
             lab,
             dest.name,
             Start((base.x, base.y), (base.x + 0.8, base.y)),
-            resolution_m=RES,
         )
         assert result.status == "ok", f"{dest.name}: {result.reason}"
         assert result.landmark in {r.landmark for r in dest.routes}
