@@ -71,9 +71,10 @@ class PlannerApi(Protocol):
 class TaskContext:
     """Everything a behaviour needs besides its own parameters.
 
-    ``report`` publishes a task's one TaskResult. ``time_scale`` divides every wait of the
-    agent's own (not the planner's compute time), so a simulated world running K times faster
-    is followed at the same pace.
+    ``report`` publishes a task's one TaskResult; ``phase_changed`` is called the moment a
+    behaviour changes the phase (so even a phase that lasts less than a tick is announced).
+    ``time_scale`` divides every wait of the agent's own (not the planner's compute time), so
+    a simulated world running K times faster is followed at the same pace.
     """
 
     bus: Bus
@@ -82,6 +83,7 @@ class TaskContext:
     executor: ThreadPoolExecutor
     namespace: str
     report: Callable[[TaskResult], None]
+    phase_changed: Callable[[], None] = lambda: None
     time_scale: float = 1.0
     guide_model: GuideModel | None = None
     params: PlannerParams | None = None
@@ -118,6 +120,12 @@ class TaskBehaviour(py_trees.behaviour.Behaviour):
         self.feedback_message = reason
         return Status.FAILURE
 
+    def set_phase(self, phase: Phase, detail: str = "") -> None:
+        """Change the task's phase and announce it at once."""
+        self.bb.set("phase", phase)
+        self.bb.set("phase_detail", detail)
+        self.ctx.phase_changed()
+
     def was_running(self, new_status: Status) -> bool:
         """True when ``terminate`` is a pre-emption of a running behaviour (FACTS.md: parents
         also call ``terminate(INVALID)`` on children that already finished)."""
@@ -133,7 +141,6 @@ class SetPhase(TaskBehaviour):
         self.detail = detail
 
     def update(self) -> Status:
-        self.bb.set("phase", self.phase)
-        self.bb.set("phase_detail", self.detail)
+        self.set_phase(self.phase, self.detail)
         self.feedback_message = self.detail
         return Status.SUCCESS

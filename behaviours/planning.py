@@ -56,7 +56,7 @@ class PlanPlacement(TaskBehaviour):
         try:
             plan_request = self._request()
         except (SvpError, ValueError) as exc:
-            self._error = f"cannot plan: {str(exc).splitlines()[0]}"
+            self._error = str(exc).splitlines()[0]
             return
         self._deadline = self.ctx.now() + self.timeout_s
         self._future = self.ctx.executor.submit(self.ctx.planner.plan, plan_request)
@@ -88,7 +88,9 @@ class PlanPlacement(TaskBehaviour):
         if excluded:
             kept = [lm for lm in plan_request.landmarks if lm.name not in excluded]
             if not kept:
-                raise ValueError(f"no landmark left to point at (tried {', '.join(excluded)})")
+                raise ValueError(
+                    f"no other landmark to point at (the visitor did not see {', '.join(excluded)})"
+                )
             plan_request = plan_request.model_copy(update={"landmarks": kept})
         return plan_request
 

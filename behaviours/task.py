@@ -35,8 +35,8 @@ class RequestQueue:
         return len(self._items) >= self.capacity
 
     def push(self, request: GuidanceRequest) -> None:
-        if self.full():
-            raise OverflowError("request queue is full")
+        """Add a request; the caller applies the capacity policy (an idle robot's next request
+        passes through the queue too)."""
         self._items.append(request)
 
     def pop(self) -> GuidanceRequest | None:
@@ -59,8 +59,7 @@ class TakeRequest(TaskBehaviour):
     def initialise(self) -> None:
         for key in TASK_KEYS:
             self.bb.set(key, None)
-        self.bb.set("phase", "idle")
-        self.bb.set("phase_detail", "waiting for a request")
+        self.set_phase("idle", "waiting for a request")
 
     def update(self) -> Status:
         request = self.queue.pop()
@@ -72,8 +71,7 @@ class TakeRequest(TaskBehaviour):
         self.bb.set("excluded", [])
         self.bb.set("replans", 0)
         self.bb.set("retryable", False)
-        self.bb.set("phase", "received")
-        self.bb.set("phase_detail", f"{request.visitor_id} asks for {request.destination}")
+        self.set_phase("received", f"{request.visitor_id} asks for {request.destination}")
         self.feedback_message = f"serving {request.request_id}: {request.destination}"
         log.info(
             "task %s: %s asks for %s", request.request_id, request.visitor_id, request.destination
@@ -226,8 +224,8 @@ class FinishTask(TaskBehaviour):
             guide=plan.guide if plan is not None else None,
             visitor=plan.visitor if plan is not None else None,
         )
+        # the phase first: whoever waits for the result has then seen the whole task
+        self.set_phase("done", f"{self.outcome}{': ' + reason if reason else ''}")
         self.ctx.report(result)
-        self.bb.set("phase", "done")
-        self.bb.set("phase_detail", f"{self.outcome}{': ' + reason if reason else ''}")
         self.feedback_message = self.outcome if reason is None else f"{self.outcome}: {reason}"
         return Status.SUCCESS

@@ -120,6 +120,7 @@ class GuideAgent:
             executor=self._plan_executor,
             namespace=self._namespace,
             report=self._report,
+            phase_changed=self._publish_phase,
             time_scale=self.config.time_scale,
             guide_model=self.config.guide_model,
             params=self.config.params,
@@ -251,7 +252,9 @@ class GuideAgent:
                     request, f"unknown destination {request.destination!r} (known: {known})"
                 )
                 continue
-            if self.queue.full():
+            # an idle robot takes the first request out of the queue at this very tick
+            idle_slot = 1 if self._current_request() is None else 0
+            if len(self.queue) >= self.queue.capacity + idle_slot:
                 self._reject(request, f"busy: {len(self.queue)} request(s) already waiting")
                 continue
             self.queue.push(request)

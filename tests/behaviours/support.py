@@ -1,14 +1,16 @@
-"""Fixtures for behaviour unit tests: Zenoh sessions on loopback, the desk scene and its planner,
-a scripted peer playing navigation, gestures and perception, and a harness that ticks one
-behaviour (or a small tree) with a real :class:`behaviours.zenoh_io.Bus`."""
+"""Test support for the agent's tests: Zenoh sessions on loopback, the desk scene and its
+planner, a scripted peer playing navigation, gestures and perception, and a harness that ticks
+one behaviour (or a small tree) with a real :class:`behaviours.zenoh_io.Bus`. The fixtures are
+in ``conftest.py``."""
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,20 +72,6 @@ class Net:
                 pass
 
 
-@pytest.fixture
-def net() -> Iterator[Net]:
-    n = Net()
-    try:
-        yield n
-    finally:
-        n.close()
-
-
-@pytest.fixture
-def keys() -> Keys:
-    return Keys(f"bt{uuid.uuid4().hex[:6]}")
-
-
 @dataclass(frozen=True)
 class Desk:
     root: Path
@@ -91,14 +79,19 @@ class Desk:
     planner: Planner
 
 
-@pytest.fixture(scope="session")
-def desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
-    """The desk scene with a planner whose grids are built once for the whole session."""
-    root = desk_scene(tmp_path_factory.mktemp("desk"))
-    scenario = load_scenario(root)
-    planner = Planner(scenario, cache_dir=tmp_path_factory.mktemp("svp-cache"))
-    planner.grids()
-    return Desk(root=root, scenario=scenario, planner=planner)
+_DESK: Desk | None = None
+
+
+def shared_desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
+    """The desk scene with a planner whose grids are built once per test session."""
+    global _DESK
+    if _DESK is None:
+        root = desk_scene(tmp_path_factory.mktemp("desk"))
+        scenario = load_scenario(root)
+        planner = Planner(scenario, cache_dir=tmp_path_factory.mktemp("svp-cache"))
+        planner.grids()
+        _DESK = Desk(root=root, scenario=scenario, planner=planner)
+    return _DESK
 
 
 @dataclass
@@ -228,16 +221,6 @@ class FakePeers:
                 s.put(k.human(self.visitor_id), human.to_bytes())
 
 
-@pytest.fixture
-def peers(net: Net, keys: Keys, harness: Harness) -> Iterator[FakePeers]:
-    p = FakePeers(session=net.peer(), keys=keys).start()
-    try:
-        assert harness.wait_connected(), "the fake peers never connected"
-        yield p
-    finally:
-        p.stop()
-
-
 class Harness:
     """Ticks behaviours the way the agent does (poll the bus, then tick), for unit tests."""
 
@@ -323,15 +306,40 @@ class Harness:
         self.bus.close()
 
 
-@pytest.fixture
-def harness(net: Net, keys: Keys, desk: Desk) -> Iterator[Harness]:
-    h = Harness(session=net.peer(), keys=keys, desk=desk, time_scale=20.0)
-    try:
-        yield h
-    finally:
-        h.close()
-
-
 def answer(session: zenoh.Session, keys: Keys, request_id: str, act: str) -> None:
     reply = VisitorAnswer.model_validate({"request_id": request_id, "act": act})
     session.put(keys.dialogue_answer, reply.to_bytes())
+
+
+class Recorder:
+    """Everything published under the robot's prefix, in arrival order (key suffix, JSON)."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self.keys = keys
+        self._lock = threading.Lock()
+        self.records: list[tuple[str, Any]] = []
+        self._sub = session.declare_subscriber(f"{keys.prefix}/**", self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
+        try:
+            data = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            data = None
+        with self._lock:
+            self.records.append((key, data))
+
+    def on(self, key: str) -> list[Any]:
+        with self._lock:
+            return [d for k, d in self.records if k == key]
+
+    def wait_for(self, predicate: Callable[[Recorder], bool], guard_s: float = 10.0) -> bool:
+        give_up = time.monotonic() + guard_s
+        while time.monotonic() < give_up:
+            if predicate(self):
+                return True
+            time.sleep(0.01)
+        return predicate(self)
+
+    def close(self) -> None:
+        self._sub.undeclare()

@@ -7,7 +7,7 @@ from py_trees.common import Status
 from behaviours.dialogue import Say, WaitForAnswer
 from guide_agent.messages import AnswerAct
 from svp.models import Pose2
-from tests.behaviours.conftest import FakePeers, Harness, answer
+from tests.behaviours.support import FakePeers, Harness, answer
 
 SEEN: dict[AnswerAct, Status] = {"seen": Status.SUCCESS, "not_seen": Status.FAILURE}
 

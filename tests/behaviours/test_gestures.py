@@ -6,7 +6,7 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.gestures import PointAt
-from tests.behaviours.conftest import Desk, FakePeers, Harness
+from tests.behaviours.support import Desk, FakePeers, Harness
 
 
 def test_points_at_the_landmark_centre_and_waits_for_the_hold(

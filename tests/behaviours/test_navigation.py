@@ -7,7 +7,7 @@ from py_trees.common import Status
 
 from behaviours.navigation import MoveTo
 from svp.models import Pose2
-from tests.behaviours.conftest import FakePeers, Harness
+from tests.behaviours.support import FakePeers, Harness
 
 
 def _move(harness: Harness, *, timeout_s: float = 60.0) -> MoveTo:

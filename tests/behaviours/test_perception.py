@@ -8,7 +8,7 @@ from py_trees.common import Status
 
 from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVisitor
 from svp.models import PlanResult, Pose2
-from tests.behaviours.conftest import FakePeers, Harness
+from tests.behaviours.support import FakePeers, Harness
 
 
 def _plan_to(x: float, y: float) -> PlanResult:

@@ -12,7 +12,7 @@ from behaviours.perception import VisitorToBlackboard
 from behaviours.planning import PlanPlacement, visitor_model_from
 from guide_agent.messages import HumanState
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
-from tests.behaviours.conftest import Desk, FakePeers, Harness
+from tests.behaviours.support import Desk, FakePeers, Harness
 
 
 @dataclass

@@ -7,7 +7,7 @@ import logging
 import pytest
 
 from guide_agent.messages import HumanState, NavState
-from tests.behaviours.conftest import FakePeers, Harness
+from tests.behaviours.support import FakePeers, Harness
 
 BAD_PAYLOADS = [
     b"",
