@@ -4,4 +4,5 @@ import sys
 
 from guide_agent.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # the grid builders' spawned workers import this module again
+    sys.exit(main())

@@ -119,7 +119,7 @@ class Recorder:
         self.records: list[Record] = []
         self._lock = threading.RLock()  # predicates of wait_for read the records too
         self._cond = threading.Condition(self._lock)
-        self._sub = session.declare_subscriber(f"{keys.prefix}/**", self._on_sample)
+        self._sub: Any = session.declare_subscriber(f"{keys.prefix}/**", self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
@@ -150,7 +150,9 @@ class Recorder:
             return True
 
     def close(self) -> None:
-        self._sub.undeclare()
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
 
 
 @pytest.fixture
@@ -160,3 +162,102 @@ def recorder(zenoh_net: ZenohNet, keys: Keys) -> Iterator[Recorder]:
         yield rec
     finally:
         rec.close()
+
+
+class TaskSystem:
+    """Agent (on the hub session), world, recorder and scripted dialogues (on peer sessions),
+    all in this process: the whole task flow over real Zenoh on loopback."""
+
+    def __init__(
+        self,
+        *,
+        net: ZenohNet,
+        keys: Keys,
+        scenario: Scenario,
+        navgrid: NavGrid,
+        planner: Any,
+        world_config: Any,
+        agent_config: Any,
+    ) -> None:
+        from guide_agent.agent import GuideAgent
+        from guide_agent.sim import World
+
+        self.net = net
+        self.keys = keys
+        self.scenario = scenario
+        self.recorder = Recorder(net.session(), keys)
+        self.world = World(
+            scenario=scenario,
+            session=net.session(),
+            keys=keys,
+            config=world_config,
+            navgrid=navgrid,
+        )
+        self.agent = GuideAgent(
+            scenario=scenario, session=net.hub, keys=keys, planner=planner, config=agent_config
+        )
+        self.dialogues: list[Any] = []
+
+    def start(self) -> TaskSystem:
+        self.world.start()
+        self.agent.start()
+        return self
+
+    def ask(
+        self,
+        destinations: list[str],
+        answers: list[str] | None = None,
+        *,
+        visitor_id: str | None = None,
+        timeout_s: float = 30.0,
+    ) -> list[Any]:
+        """Ask for each destination in turn; the TaskResults (fewer on timeout)."""
+        from guide_agent.dialogue import ScriptedDialogue
+
+        dialogue = ScriptedDialogue(
+            session=self.net.session(),
+            keys=self.keys,
+            requests=destinations,
+            answers=answers or [],
+            visitor_id=visitor_id or self.world.config.visitor_id,
+        )
+        self.dialogues.append(dialogue)
+        dialogue.start()
+        results = dialogue.wait(timeout_s)
+        dialogue.stop()
+        return results
+
+    def stop(self) -> None:
+        for d in self.dialogues:
+            d.stop()
+        self.agent.stop()
+        self.world.stop()
+        self.recorder.close()
+
+
+@pytest.fixture
+def task_system(zenoh_net: ZenohNet, keys: Keys) -> Iterator[Callable[..., TaskSystem]]:
+    """A factory: ``task_system(scenario=..., navgrid=..., planner=..., world=..., agent=...)``
+    starts a TaskSystem; every one is stopped at teardown."""
+    systems: list[TaskSystem] = []
+
+    def make(
+        *, scenario: Scenario, navgrid: NavGrid, planner: Any, world: Any, agent: Any
+    ) -> TaskSystem:
+        system = TaskSystem(
+            net=zenoh_net,
+            keys=keys,
+            scenario=scenario,
+            navgrid=navgrid,
+            planner=planner,
+            world_config=world,
+            agent_config=agent,
+        )
+        systems.append(system)
+        return system.start()
+
+    try:
+        yield make
+    finally:
+        for system in reversed(systems):
+            system.stop()

@@ -7,7 +7,7 @@ Plan view (z up, metres; the base desk at the origin)::
          |                                            |
       W  |  base(0,0) visitor(0.75,0)  |              E   EastSign on the east wall,
       e  |                             | partition     a   hidden from the desk by the
-      s  +-gap-+====== railing 1.2 m ==+ (x=2, full)   s   partition: seeing it needs
+      s  +-gap-+===== railing 1.35 m ==+ (x=2, full)   s   partition: seeing it needs
       t  |     SouthSign (low wall)    |               t   guiding around its north end
     y=-5 +-------------------------------------------+
         x=-2                          x=2            x=12
@@ -15,8 +15,8 @@ Plan view (z up, metres; the base desk at the origin)::
 * ``cafe``: WestSign is on the west wall straight behind the robot, seen from the desk
   (no guiding); its second route uses NorthSign (a fallback).
 * ``exit``: only EastSign, hidden by the partition: the visitor must be guided.
-* ``library``: SouthSign, behind a 1.2 m railing: an adult (eye 1.7 m) sees it over the
-  railing, a child (eye 1.1 m) has to go round to the gap at the west end.
+* ``library``: SouthSign, low behind a 1.35 m railing: an adult (eye 1.7 m) sees it over the
+  railing from the desk, a child (eye 1.1 m) must step back to see its top over the railing.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ HALL_X = (-2.0, 12.0)
 HALL_Y = (-5.0, 5.0)
 BASE_XY = (0.0, 0.0)
 WALL_H_M = 2.5
+RAILING_H_M = 1.35
 
 DESTINATIONS: list[dict[str, object]] = [
     {
@@ -100,7 +101,7 @@ def make_hall(tmp_path: Path, *, resolution_m: float = 0.4) -> Path:
         box("WallSouth", (x0, y0 - t, 0.0), (x1, y0, WALL_H_M)),
         box("WallNorth", (x0, y1, 0.0), (x1, y1 + t, WALL_H_M)),
         box("Partition", (1.95, y0, 0.0), (2.05, 0.5, WALL_H_M)),
-        box("Railing", (-0.8, -1.05, 0.0), (1.95, -0.95, 1.2)),
+        box("Railing", (-0.8, -1.05, 0.0), (1.95, -0.95, RAILING_H_M)),
         sign("WestSign", center=(x0 + 0.03, 0.0, 1.8), size=(0.05, 2.0, 1.0)),
         sign("NorthSign", center=(0.5, y1 - 0.03, 1.8), size=(2.0, 0.05, 1.0)),
         sign("EastSign", center=(x1 - 0.03, -3.0, 1.8), size=(0.05, 3.0, 1.5)),
