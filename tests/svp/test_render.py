@@ -178,7 +178,7 @@ def test_cache_and_planner_take_the_render_backend(tmp_path: Path) -> None:
     request = PlanRequest(
         guide=Point2(x=6.5, y=1.0),
         visitor=Point2(x=7.1, y=1.6),
-        destination=Point2(x=1.0, y=1.0),
+        destination=Point2(x=9.0, y=7.0),
         landmarks=[
             LandmarkRequest(name="sign_a", route_duration_s=5.0),
             LandmarkRequest(name="sign_b", route_duration_s=5.0),
@@ -200,6 +200,19 @@ def test_cache_and_planner_take_the_render_backend(tmp_path: Path) -> None:
     assert (score[(X > 6.0) & nav.free] > 0.05).all()
     assert score[nav.cell_of(1.5, 7.5)] == 0.0
     assert score[nav.cell_of(1.5, 3.6)] > 0.05
+
+
+@needs_egl
+def test_worker_processes_give_the_same_grid(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario = load_scenario(_scene(tmp_path))
+    nav = build_navgrid(scenario, resolution_m=1.0)
+    alone = build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], workers=1, face_px=64)
+    monkeypatch.setattr(render, "MIN_VIEWPOINTS_PER_WORKER", 10)  # a pool even for 50 cells
+    pooled = build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], workers=2, face_px=64)
+    assert alone.solid_angle_sr.any()
+    assert np.array_equal(alone.solid_angle_sr, pooled.solid_angle_sr)
 
 
 def test_missing_egl_is_one_clear_line_and_rays_still_work(
