@@ -314,7 +314,13 @@ def destinations() -> list[dict[str, object]]:
     """Where visitors ask to go, each with routes from simple (its own landmark) to long."""
     corridor_y = (CORRIDOR_S_M + CORRIDOR_N_M) / 2.0
     out: list[dict[str, object]] = []
-    ordinal = {"office_1": "first", "office_2": "second", "office_3": "fourth", "office_4": "fifth"}
+    # directions from the corridor opening of the entry hall (walking north into the corridor)
+    office_way = {
+        "office_1": "turn left: office 1 is the first door on your right.",
+        "office_2": "cross it: office 2 is the door right in front of you.",
+        "office_3": "turn right: office 3 is the third door on your left.",
+        "office_4": "turn right: office 4 is the last door on your left.",
+    }
     for name in ("office_1", "office_2", "office_3", "office_4"):
         (d0, d1) = ROOMS[name][1]
         title = name.replace("_", " ")
@@ -329,8 +335,7 @@ def destinations() -> list[dict[str, object]]:
                         "corridor",
                         10.0,
                         3,
-                        f"Take the corridor under that sign and turn right: {title} is the "
-                        f"{ordinal[name]} door on your left.",
+                        f"Take the corridor under that sign and {office_way[name]}",
                     ),
                 ],
             }
@@ -341,7 +346,11 @@ def destinations() -> list[dict[str, object]]:
             "position": [13.2, 15.8],
             "routes": [
                 _route(
-                    "meeting_sign", "sign", 4.0, 1, "The meeting room is the door under that sign."
+                    "meeting_sign",
+                    "sign",
+                    4.0,
+                    1,
+                    "The meeting room is the wide door beside that sign.",
                 ),
                 _route(
                     "offices_sign",
@@ -399,8 +408,9 @@ def destinations() -> list[dict[str, object]]:
                     "hall",
                     12.0,
                     4,
-                    "Go through the door beside that sign into the hall; walk round the "
-                    "apartment to its door on the left side, then the first door on your right.",
+                    "Go through the door beside that sign into the hall: the apartment's door "
+                    "is ahead of you, a little to the left; inside, the bedroom is the first "
+                    "door on your right.",
                 ),
             ],
         }
@@ -419,7 +429,7 @@ def destinations() -> list[dict[str, object]]:
                     9.0,
                     3,
                     "Go through the door beside that sign into the hall: the apartment's door is "
-                    "on its left side.",
+                    "ahead of you, a little to the left.",
                 ),
             ],
         }
