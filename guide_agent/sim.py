@@ -238,7 +238,9 @@ class World:
         )
         self.eye_height_m, visitor_speed = visitor_model(scenario, config)
         robot_xy = np.array((config.robot_start or scenario.base).as_tuple(), dtype=float)
-        self._visitor_start = self._default_visitor_start(robot_xy)
+        self._visitor_start = visitor_start(
+            self.navgrid, robot_xy=robot_xy, given=config.visitor_start
+        )
         to_robot = robot_xy - self._visitor_start
         self.robot = Mover(xy=robot_xy, yaw=0.0, speed_mps=config.robot_speed_mps)
         self.visitor = Mover(
@@ -606,19 +608,6 @@ class World:
         log.info("a new visitor steps up at (%.2f, %.2f)", *self.visitor.xy)
         self._publish_states()
 
-    def _default_visitor_start(self, robot_xy: np.ndarray) -> np.ndarray:
-        if self.config.visitor_start is not None:
-            xy = np.array(self.config.visitor_start.as_tuple(), dtype=float)
-            if not on_grid(self.navgrid, xy):
-                raise ValueError(
-                    f"visitor start ({xy[0]:.2f}, {xy[1]:.2f}) is off the navigation grid"
-                )
-            return xy
-        guess = robot_xy + np.array([DEFAULT_VISITOR_OFFSET_M, 0.0])
-        if on_grid(self.navgrid, guess):
-            return guess
-        return np.array(self.navgrid.center_of(*self.navgrid.nearest_free(*guess)))
-
 
 # --- helpers shared with the demo and tests -------------------------------------------------
 
@@ -634,6 +623,20 @@ def load_navgrid(scenario: Scenario, *, resolution_m: float | None) -> NavGrid:
         return build_navgrid(scenario, resolution_m=resolution)
     navgrid: NavGrid = load_or_build_grids(scenario, resolution_m=resolution).navgrid
     return navgrid
+
+
+def visitor_start(navgrid: NavGrid, *, robot_xy: np.ndarray, given: Point2 | None) -> np.ndarray:
+    """Where the visitor starts: ``given`` (which must be on the grid), else 0.75 m from the
+    robot toward +x, or the free cell nearest that point."""
+    if given is not None:
+        xy = np.array(given.as_tuple(), dtype=float)
+        if not on_grid(navgrid, xy):
+            raise ValueError(f"visitor start ({xy[0]:.2f}, {xy[1]:.2f}) is off the navigation grid")
+        return xy
+    guess = np.asarray(robot_xy, dtype=float) + np.array([DEFAULT_VISITOR_OFFSET_M, 0.0])
+    if on_grid(navgrid, guess):
+        return guess
+    return np.array(navgrid.center_of(*navgrid.nearest_free(*guess)))
 
 
 def on_grid(navgrid: NavGrid, xy: np.ndarray) -> bool:

@@ -1,0 +1,555 @@
+"""``guide-agent demo SCENARIO``: agent, simulated world and scripted dialogue as three OS
+processes on loopback, one scripted visitor, and a readable timeline of what happened.
+
+The demo's own Zenoh session is the one every child connects to (on a free port), so it hears
+everything from the first message on. It builds the scenario's grids once before starting the
+children (they then read them from the cache instead of building them three times), waits for
+the agent's and the sim's liveliness tokens before the dialogue starts, and always stops its
+children: SIGINT first, SIGKILL after a grace period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import queue
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import zenoh
+
+from guide_agent.dialogue import format_utterance, wait_for_token
+from guide_agent.keys import AGENT, SIM, Keys
+from guide_agent.messages import (
+    GestureState,
+    GuidanceRequest,
+    HumanState,
+    NavGoal,
+    NavState,
+    PlanResult,
+    PointGesture,
+    TaskResult,
+    TaskStatus,
+    Utterance,
+    VisitorAnswer,
+)
+from guide_agent.sim import (
+    LEAF_LISTEN,
+    WorldConfig,
+    load_scenario_or_fail,
+    visitor_model,
+    visitor_start,
+)
+from guide_agent.transport import ZenohOptions, open_session
+from svp.errors import SvpError
+from svp.models import VisitorModel
+from svp.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+#: Default speed-up of the demo: a guided task takes some 10 s instead of 40 s.
+DEFAULT_TIME_SCALE = 4.0
+#: Wall seconds a child gets to stop after SIGINT before it is killed.
+STOP_GRACE_S = 5.0
+#: Wall seconds the agent and the sim get to come up (they load the scenario and its grids).
+STARTUP_TIMEOUT_S = 60.0
+
+
+def _xy(x: float, y: float) -> str:
+    return f"({x:.2f}, {y:.2f})"
+
+
+@dataclass
+class Timeline:
+    """Turns the samples seen on ``guide/{r}/**`` into readable lines, one per event.
+
+    Perception and navigation state arrive at 10 Hz: only their changes make lines (the visitor
+    starts or stops walking, a goal changes status)."""
+
+    keys: Keys
+    time_scale: float = 1.0
+    started_at: float = field(default_factory=time.monotonic)
+    results: list[TaskResult] = field(default_factory=list)
+    requests: dict[str, GuidanceRequest] = field(default_factory=dict)
+    robot_xy: tuple[float, float] | None = None
+    visitor: HumanState | None = None
+    _nav: tuple[str | None, str | None] = (None, None)
+    _walking: dict[str, bool] = field(default_factory=dict)
+    _phase: tuple[str | None, str] | None = None
+
+    def stamp(self, now: float | None = None) -> str:
+        elapsed = (time.monotonic() if now is None else now) - self.started_at
+        return f"{elapsed:7.2f} s"
+
+    def feed(self, key: str, payload: bytes, *, now: float | None = None) -> list[str]:
+        """Lines for one sample (often none); never raises on a bad payload."""
+        suffix = key[len(self.keys.prefix) + 1 :] if key.startswith(self.keys.prefix) else key
+        try:
+            events = self._describe(suffix, payload)
+        except ValueError as exc:  # pydantic's ValidationError included
+            events = [f"malformed payload on {suffix}: {str(exc).splitlines()[0]}"]
+        return [f"{self.stamp(now)}  {e}" for e in events]
+
+    def _describe(self, key: str, payload: bytes) -> list[str]:
+        if key == "dialogue/request":
+            r = GuidanceRequest.model_validate_json(payload)
+            self.requests[r.request_id] = r
+            return [f"visitor {r.visitor_id} asks the way to {r.destination} [{r.request_id}]"]
+        if key == "dialogue/say":
+            return [format_utterance(Utterance.model_validate_json(payload))]
+        if key == "dialogue/answer":
+            return [f"visitor answers: {VisitorAnswer.model_validate_json(payload).act}"]
+        if key == "task/status":
+            s = TaskStatus.model_validate_json(payload)
+            if (s.request_id, s.phase) == self._phase:
+                return []
+            self._phase = (s.request_id, s.phase)
+            return [f"phase {s.phase}" + (f": {s.detail}" if s.detail else "")]
+        if key == "task/result":
+            res = TaskResult.model_validate_json(payload)
+            self.results.append(res)
+            parts = [f"RESULT {res.outcome} [{res.request_id}]"]
+            if res.landmark:
+                parts.append(f"landmark {res.landmark}")
+            if res.guide is not None:
+                parts.append(f"robot placement {_xy(res.guide.x, res.guide.y)}")
+            if res.visitor is not None:
+                parts.append(f"visitor placement {_xy(res.visitor.x, res.visitor.y)}")
+            if res.reason:
+                parts.append(f"reason: {res.reason}")
+            return [", ".join(parts)]
+        if key == "nav/goal":
+            g = NavGoal.model_validate_json(payload)
+            return [f"robot drives to {_xy(g.x, g.y)} [goal {g.goal_id}]"]
+        if key == "nav/cancel":
+            return ["robot told to stop"]
+        if key == "nav/state":
+            n = NavState.model_validate_json(payload)
+            self.robot_xy = (n.x, n.y)
+            if (n.goal_id, n.status) == self._nav or n.goal_id is None:
+                return []
+            self._nav = (n.goal_id, n.status)
+            if n.status == "active":
+                return []
+            detail = f": {n.detail}" if n.detail else ""
+            return [f"robot goal {n.status} at {_xy(n.x, n.y)}{detail} [goal {n.goal_id}]"]
+        if key == "gesture/point":
+            p = PointGesture.model_validate_json(payload)
+            return [f"robot points at {p.landmark} for {p.hold_s:g} s"]
+        if key == "gesture/state":
+            gs = GestureState.model_validate_json(payload)
+            if gs.status == "active":
+                return []
+            return [f"pointing {gs.status}" + (f": {gs.detail}" if gs.detail else "")]
+        if key.startswith("perception/human/"):
+            h = HumanState.model_validate_json(payload)
+            previous = self.visitor
+            self.visitor = h
+            if previous is None:
+                who = "" if h.visitor_id == "visitor" else f" {h.visitor_id}"
+                return [f"visitor{who} seen at {_xy(h.x, h.y)} (eye {h.eye_height_m or 0:.2f} m)"]
+            walking = math.hypot(h.x - previous.x, h.y - previous.y) > 1e-3
+            if walking == self._walking.get(h.visitor_id, False):
+                return []
+            self._walking[h.visitor_id] = walking
+            verb = "walks from" if walking else "stops at"
+            at = (previous.x, previous.y) if walking else (h.x, h.y)
+            return [f"visitor {verb} {_xy(*at)}"]
+        return []
+
+    def describe_plan(self, result: PlanResult) -> str:
+        if result.status != "ok":
+            return f"{self.stamp()}  plan (svp/plan): no solution: {result.reason}"
+        assert result.guide is not None and result.visitor is not None
+        return (
+            f"{self.stamp()}  plan (svp/plan): landmark {result.landmark}, cost "
+            f"{result.cost:.1f}, guiding {'yes' if result.guiding else 'no'}, robot -> "
+            f"{_xy(result.guide.x, result.guide.y)}, visitor -> "
+            f"{_xy(result.visitor.x, result.visitor.y)}, "
+            f"{result.states_explored} states in {result.planning_time_s * 1000:.0f} ms"
+        )
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def choose_destination(scenario: Scenario, *, visitor_model: VisitorModel, visitor_xy: Any) -> str:
+    """The first destination whose plan from the desk involves guiding (else the first one)."""
+    from svp.planner import Planner
+
+    if not scenario.spec.destinations:
+        raise ValueError(f"scenario {scenario.name!r} has no destinations")
+    planner = Planner(scenario, workers=1)
+    base = scenario.base.as_tuple()
+    for dest in scenario.spec.destinations:
+        try:
+            result = planner.plan(
+                planner.request_for(
+                    dest.name,
+                    guide_xy=base,
+                    visitor_xy=(float(visitor_xy[0]), float(visitor_xy[1])),
+                    visitor_model=visitor_model,
+                )
+            )
+        except (SvpError, ValueError) as exc:
+            log.info("destination %s: %s", dest.name, exc)
+            continue
+        if result.status == "ok" and result.guiding:
+            return dest.name
+    return scenario.spec.destinations[0].name
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen[bytes]
+    log_path: Path
+    log_file: TextIO
+
+
+class Demo:
+    """Runs the three processes and prints the timeline to ``out``."""
+
+    def __init__(self, *, args: argparse.Namespace, out: TextIO) -> None:
+        self.args = args
+        self.out = out
+        self.keys = Keys(args.robot)
+        self.children: list[Child] = []
+        self.log_dir = Path(tempfile.mkdtemp(prefix="guide-demo-"))
+        self._inbox: queue.SimpleQueue[tuple[str, bytes, float]] = queue.SimpleQueue()
+        self.session: zenoh.Session | None = None
+        self._planner: Any = None
+
+    def say(self, line: str) -> None:
+        print(line, file=self.out, flush=True)
+
+    # -- children ---------------------------------------------------------------------------
+
+    def spawn(self, name: str, argv: list[str]) -> Child:
+        log_path = self.log_dir / f"{name}.log"
+        log_file = log_path.open("w")
+        cmd = [sys.executable, "-m", "guide_agent.cli", *argv]
+        log.info("starting %s: %s", name, " ".join(cmd))
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        proc = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=log_file, stderr=subprocess.STDOUT, env=env
+        )
+        child = Child(name=name, proc=proc, log_path=log_path, log_file=log_file)
+        self.children.append(child)
+        return child
+
+    def stop_children(self) -> None:
+        """SIGINT to every child still running, then SIGKILL after the grace period."""
+        for c in self.children:
+            if c.proc.poll() is None:
+                c.proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in self.children:
+            try:
+                c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("%s did not stop after SIGINT: killing it", c.name)
+                c.proc.kill()
+                c.proc.wait()
+            c.log_file.close()
+
+    def died(self) -> Child | None:
+        """A child that exited before the end (the dialogue may exit once it is done)."""
+        for c in self.children:
+            if c.proc.poll() is not None and c.name != "dialogue":
+                return c
+        return None
+
+    def tail_logs(self, *, lines: int = 8) -> None:
+        for c in self.children:
+            text = c.log_path.read_text(errors="replace").splitlines()[-lines:]
+            print(f"--- {c.name} (exit {c.proc.poll()}), {c.log_path}:", file=sys.stderr)
+            for line in text:
+                print(f"    {line}", file=sys.stderr)
+
+    # -- the run ----------------------------------------------------------------------------
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self._inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
+
+    def run(self) -> int:
+        a = self.args
+        scenario = load_scenario_or_fail(a.scenario)
+        try:
+            world = WorldConfig(
+                visitor_preset=a.visitor_preset,
+                visitor_start=None
+                if a.visitor_start is None
+                else {"x": a.visitor_start[0], "y": a.visitor_start[1]},
+                follow=a.follow,
+                time_scale=a.time_scale,
+            )
+        except ValueError as exc:
+            raise ValueError(str(exc).splitlines()[-1].strip()) from None
+        eye, speed = visitor_model(scenario, world)
+        known = [d.name for d in scenario.spec.destinations]
+        for d in a.destination:
+            if d not in known:
+                raise ValueError(
+                    f"unknown destination {d!r} in scenario {scenario.name!r} "
+                    f"(known: {', '.join(known)})"
+                )
+        self.say(f"scenario {scenario.name}: grids (built once, then cached)...")
+        navgrid = self._precompute(scenario)
+        robot_xy = scenario.base.as_tuple()
+        visitor_xy = visitor_start(navgrid, robot_xy=np.array(robot_xy), given=world.visitor_start)
+        model = VisitorModel(eye_height_m=eye, speed_mps=speed)
+        destinations = a.destination or [
+            choose_destination(scenario, visitor_model=model, visitor_xy=visitor_xy)
+        ]
+        self.say(
+            f"robot base {_xy(*robot_xy)}, visitor at {_xy(*visitor_xy)} (eye {eye:.2f} m, "
+            f"{speed:.2f} m/s, follows {world.follow}), asking for {', '.join(destinations)}, "
+            f"time x{a.time_scale:g}"
+        )
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        common = ["--robot", self.keys.robot, "--listen", LEAF_LISTEN, "--connect", endpoint]
+        session = self.session = open_session(ZenohOptions(listen=(endpoint,)))
+        timeline = Timeline(keys=self.keys, time_scale=a.time_scale)
+        sub = session.declare_subscriber(f"{self.keys.prefix}/**", self._on_sample)
+        try:
+            return self._supervise(
+                session=session,
+                timeline=timeline,
+                scenario=scenario,
+                destinations=destinations,
+                model=model,
+                common=common,
+                world=world,
+            )
+        finally:
+            self.stop_children()
+            sub.undeclare()
+            session.close()
+
+    def _precompute(self, scenario: Scenario) -> Any:
+        from svp.cache import load_or_build_grids
+
+        try:
+            grids = load_or_build_grids(scenario, progress=True)
+        except SvpError as exc:
+            raise ValueError(str(exc)) from None
+        return grids.navgrid
+
+    def _supervise(
+        self,
+        *,
+        session: zenoh.Session,
+        timeline: Timeline,
+        scenario: Scenario,
+        destinations: list[str],
+        model: VisitorModel,
+        common: list[str],
+        world: Any,
+    ) -> int:
+        a = self.args
+        scale = ["--time-scale", f"{a.time_scale:g}"]
+        sim_argv = ["sim", str(scenario.root), *scale, "--follow", str(world.follow), *common]
+        if a.visitor_preset:
+            sim_argv += ["--visitor-preset", a.visitor_preset]
+        if a.visitor_start:
+            sim_argv += ["--visitor-start", *(f"{v:g}" for v in a.visitor_start)]
+        self.spawn("agent", ["run", str(scenario.root), *scale, *common])
+        self.spawn("sim", sim_argv)
+        with _stop_on_signals() as stopped:
+            deadline = time.monotonic() + STARTUP_TIMEOUT_S
+            for component in (AGENT, SIM):
+                left = max(0.1, deadline - time.monotonic())
+                if not wait_for_token(
+                    session, self.keys.alive(component), timeout_s=left, stop=stopped
+                ):
+                    if stopped.is_set():
+                        return 130
+                    self.say(f"{component} did not come up within {STARTUP_TIMEOUT_S:g} s")
+                    self.tail_logs()
+                    return 1
+            self.say(f"{timeline.stamp()}  agent and sim are up; logs in {self.log_dir}")
+            dialogue = ["dialogue", *common, "--timeout-s", f"{a.timeout_s:g}"]
+            for d in destinations:
+                dialogue += ["--destination", d]
+            for answer in a.answer:
+                dialogue += ["--answer", answer]
+            self.spawn("dialogue", dialogue)
+            deadline = time.monotonic() + a.timeout_s
+            planned: set[str] = set()
+            while len(timeline.results) < len(destinations):
+                if stopped.is_set():
+                    self.say("interrupted")
+                    return 130
+                if time.monotonic() > deadline:
+                    self.say(f"{timeline.stamp()}  timed out after {a.timeout_s:g} s")
+                    self.tail_logs()
+                    return 1
+                dead = self.died()
+                if dead is not None:
+                    self.say(f"{timeline.stamp()}  {dead.name} exited ({dead.proc.returncode})")
+                    self.tail_logs()
+                    return 1
+                try:
+                    key, payload, t = self._inbox.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                for line in timeline.feed(key, payload, now=t):
+                    self.say(line)
+                self._maybe_query_plan(key, payload, timeline, scenario, model, planned)
+            ok = all(r.outcome == "succeeded" for r in timeline.results)
+            self.say(
+                f"{timeline.stamp()}  {'task succeeded' if ok else 'task did not succeed'} "
+                f"({', '.join(r.outcome for r in timeline.results)})"
+            )
+            if ok:
+                shutil.rmtree(self.log_dir, ignore_errors=True)
+            else:
+                self.say(f"logs kept in {self.log_dir}")
+            return 0 if ok else 1
+
+    def _maybe_query_plan(
+        self,
+        key: str,
+        payload: bytes,
+        timeline: Timeline,
+        scenario: Scenario,
+        model: VisitorModel,
+        planned: set[str],
+    ) -> None:
+        """At a request's first planning phase, ask the agent's svp/plan queryable the same
+        question from where both stand, to show the plan's landmark and cost."""
+        if key != self.keys.task_status:
+            return
+        try:
+            status = json.loads(payload)
+        except ValueError:
+            return
+        request_id = status.get("request_id")
+        if status.get("phase") != "planning" or not request_id or request_id in planned:
+            return
+        planned.add(request_id)
+        request = timeline.requests.get(request_id)
+        if request is None or timeline.robot_xy is None or timeline.visitor is None:
+            return
+        from svp.planner import Planner
+
+        if self._planner is None:
+            self._planner = Planner(scenario, workers=1)  # only builds requests here
+        plan_request = self._planner.request_for(
+            request.destination,
+            guide_xy=timeline.robot_xy,
+            visitor_xy=(timeline.visitor.x, timeline.visitor.y),
+            visitor_model=model,
+        )
+        threading.Thread(
+            target=self._query_plan, args=(timeline, plan_request), daemon=True
+        ).start()
+
+    def _query_plan(self, timeline: Timeline, plan_request: Any) -> None:
+        try:
+            assert self.session is not None
+            replies = self.session.get(
+                self.keys.svp_plan, payload=plan_request.model_dump_json(), timeout=30.0
+            )
+            for reply in replies:
+                if reply.ok is not None:
+                    result = PlanResult.model_validate_json(reply.ok.payload.to_bytes())
+                    self.say(timeline.describe_plan(result))
+                elif reply.err is not None:
+                    self.say(
+                        f"{timeline.stamp()}  plan query failed: {reply.err.payload.to_string()}"
+                    )
+        except Exception as exc:  # a demo nicety: never let it end the demo
+            log.info("plan query failed: %s", exc)
+
+
+class _stop_on_signals:  # noqa: N801  (a context manager used like a function)
+    """SIGINT/SIGTERM set an event: the demo then stops its children and exits 130."""
+
+    def __enter__(self) -> threading.Event:
+        self.event = threading.Event()
+        self._previous = {
+            sig: signal.signal(sig, lambda *_: self.event.set())
+            for sig in (signal.SIGINT, signal.SIGTERM)
+        }
+        return self.event
+
+    def __exit__(self, *_: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="a built-in scenario name (mall, lab) or a folder")
+    parser.add_argument(
+        "--destination",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="destination asked for (repeatable; default: the first one that needs guiding)",
+    )
+    parser.add_argument("--visitor-preset", metavar="NAME", help="a visitor preset (e.g. child)")
+    parser.add_argument(
+        "--visitor-start",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        help="visitor's start (default: 0.75 m from the robot's base)",
+    )
+    parser.add_argument(
+        "--answer",
+        action="append",
+        default=[],
+        metavar="ANSWER",
+        choices=["seen", "not_seen", "yes", "no"],
+        help="scripted answers, in order (default: seen, yes)",
+    )
+    parser.add_argument(
+        "--follow",
+        default="always",
+        metavar="POLICY",
+        help="always | never | stop-after:SECONDS (default always)",
+    )
+    parser.add_argument(
+        "--time-scale",
+        type=float,
+        default=DEFAULT_TIME_SCALE,
+        metavar="K",
+        help=f"simulated time runs K times faster (default {DEFAULT_TIME_SCALE:g})",
+    )
+    parser.add_argument(
+        "--timeout-s",
+        type=float,
+        default=120.0,
+        metavar="T",
+        help="give up after T wall seconds (default 120)",
+    )
+    parser.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Exit 0 when every task succeeded, 1 otherwise, 2 on bad input."""
+    if not args.timeout_s > 0.0:
+        raise ValueError("--timeout-s must be > 0")
+    if not 0.0 < args.time_scale <= 1000.0:
+        raise ValueError("--time-scale must be in (0, 1000]")
+    demo = Demo(args=args, out=sys.stdout)
+    return demo.run()
