@@ -491,6 +491,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     keys = Keys(args.robot)
+    if not args.print_tree:
+        try:  # grids now, not on the first request (building them may take minutes)
+            log.info("loading the planner's grids for %s", scenario.name)
+            planner.grids()
+        except (SvpError, ValueError, OSError) as exc:
+            print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
     if args.print_tree:
         with _print_session() as session:
             agent = GuideAgent(

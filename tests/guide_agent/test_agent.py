@@ -340,3 +340,22 @@ def test_agent_holds_its_liveliness_token_and_prints_its_tree(
         "Return to base",
     ):
         assert node in text
+
+
+def test_run_command_rejects_bad_input_in_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from guide_agent.cli import main
+
+    assert main(["run", "no_such_scenario", "--listen", "tcp/127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("guide-agent run: error: unknown scenario 'no_such_scenario'")
+    assert "\n" not in err
+    assert main(["run", "no_such_scenario", "--time-scale", "-1"]) == 2
+    assert "time_scale" in capsys.readouterr().err
+
+
+def test_run_command_prints_the_tree(desk: Desk, capsys: pytest.CaptureFixture[str]) -> None:
+    from guide_agent.cli import main
+
+    assert main(["run", str(desk.root), "--print-tree"]) == 0
+    out = capsys.readouterr().out
+    assert "Guide agent" in out and "Plan placement (SVP)" in out
