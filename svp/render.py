@@ -132,12 +132,17 @@ def render_scene(
     return np.asarray(colour)
 
 
+def require_egl() -> None:
+    """Raise :class:`RenderUnavailableError` (one line) unless an offscreen context works."""
+    with _GL_LOCK:
+        _release_context(_offscreen())
+
+
 @lru_cache(maxsize=1)
 def egl_status() -> str | None:
     """None when an offscreen context works here, else the reason it does not (for test skips)."""
     try:
-        with _GL_LOCK:
-            _release_context(_offscreen())
+        require_egl()
     except RenderUnavailableError as exc:
         return str(exc)
     return None
@@ -391,6 +396,7 @@ def solid_angles_many(
     todo = np.flatnonzero(measure.any(axis=1))
     if len(todo) == 0:
         return out
+    require_egl()  # here, in one line, rather than from inside a worker process
     workers = max(1, min(workers, len(todo) // MIN_VIEWPOINTS_PER_WORKER))
     chunk = 64
     chunks = [todo[s : s + chunk] for s in range(0, len(todo), chunk)]
