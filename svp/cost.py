@@ -80,7 +80,10 @@ class CostTerms:
 
 def _angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Unsigned angle between rows of u and v: atan2(|u x v|, u.v) stays exact near 0 and pi."""
-    cross = np.linalg.norm(np.cross(u, v), axis=-1)
+    cx = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    cy = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    cz = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    cross = np.sqrt(cx * cx + cy * cy + cz * cz)
     dot = np.einsum("...i,...i->...", u, v)
     return np.asarray(np.arctan2(cross, dot))
 
@@ -145,3 +148,40 @@ def eq1_cost(
         a2_rad=a2,
         a3_rad=a3,
     )
+
+
+def eq1_base(
+    *,
+    w: CostWeights,
+    d_guide_m: np.ndarray,
+    d_visitor_m: np.ndarray,
+    d_destination_m: np.ndarray,
+    route_duration_s: np.ndarray,
+    route_complexity: np.ndarray,
+    visitor_score: np.ndarray,
+) -> np.ndarray:
+    """The first factor of eq. (1) alone (T_Return's path is d_guide_m): the searches' fast path,
+    the same arithmetic as :func:`eq1_cost`."""
+    t_guide = np.maximum(d_guide_m / w.guide_speed_mps, d_visitor_m / w.visitor_speed_mps)
+    kv, kg = w.k_visitor_time, w.k_guide_time
+    return np.asarray(
+        (t_guide + route_duration_s + w.k_complexity_s * route_complexity) * (kv + kg)
+        + d_destination_m * (kv / w.visitor_speed_mps)
+        + d_guide_m * (kg / w.guide_speed_mps)
+        + w.k_visibility * np.maximum(0.0, w.v_desired - visitor_score)
+        + np.where(d_visitor_m >= w.guiding_threshold_m, w.guiding_penalty_s, 0.0)
+        + 1.0
+    )
+
+
+def angles_from_sides(
+    gv_m: np.ndarray, vl_m: np.ndarray, gl_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a1, a2, a3) of the triangle from its sides (guide-visitor, visitor-landmark,
+    guide-landmark), by the law of cosines: the searches' fast path of :func:`triangle_angles`."""
+    cos1 = (gl_m * gl_m + vl_m * vl_m - gv_m * gv_m) / (2.0 * gl_m * vl_m)
+    cos2 = (gv_m * gv_m + vl_m * vl_m - gl_m * gl_m) / (2.0 * gv_m * vl_m)
+    a1 = np.arccos(np.clip(cos1, -1.0, 1.0))
+    a2 = np.arccos(np.clip(cos2, -1.0, 1.0))
+    a3 = np.maximum(0.0, np.pi - a1 - a2)
+    return a1, a2, a3

@@ -62,6 +62,9 @@ class Planner:
         self.backend = backend
         self.progress = progress
         self._grids: dict[float, Grids] = {}
+        self._scores: dict[tuple[float, str, float], np.ndarray] = {}
+        self._dest_distances: dict[tuple[float, float, float], np.ndarray] = {}
+        self._centers = {lm.name: lm.center for lm in scenario.landmarks}
         self._lock = threading.Lock()
 
     @classmethod
@@ -144,28 +147,26 @@ class Planner:
             if p not in dest_points:
                 dest_points.append(p)
             entry_dest.append(dest_points.index(p))
-        d_dest = []
-        for x, y in dest_points:
-            ex, ey = nav.exit_point(x, y, from_xy=v0_xy)
-            d_dest.append(nav.distances_from(ex, ey))
+        d_visitor = nav.distances_from(*v0_xy)
+        d_dest = [
+            self._distances_to(nav, _exit_point(nav, x, y, d_visitor)) for x, y in dest_points
+        ]
 
+        res = float(nav.resolution_m)
         gh, vh = request.guide_model.eye_height_m, request.visitor_model.eye_height_m
-        try:
-            guide_score = np.stack([vis.score(n, gh) for n in names])
-            visitor_score = np.stack([vis.score(n, vh) for n in names])
-        except ValueError as exc:
-            raise RequestError(f"visibility: {exc}") from None
+        guide_score = np.stack([self._score(vis, res, n, gh) for n in names])
+        visitor_score = np.stack([self._score(vis, res, n, vh) for n in names])
         return Problem(
             origin_xy=(float(nav.origin_xy[0]), float(nav.origin_xy[1])),
             resolution_m=float(nav.resolution_m),
             floor_z=float(nav.floor_z),
             free=nav.free,
             d_guide_m=nav.distances_from(*g0_xy),
-            d_visitor_m=nav.distances_from(*v0_xy),
+            d_visitor_m=d_visitor,
             d_destination_m=np.stack(d_dest),
             guide_score=guide_score,
             visitor_score=visitor_score,
-            landmark_center=np.stack([self.scenario.landmark(n).center for n in names]),
+            landmark_center=np.stack([self._centers[n] for n in names]),
             landmark_names=tuple(names),
             entry_landmark=np.array([names.index(lm.name) for lm in request.landmarks]),
             entry_destination=np.array(entry_dest, dtype=np.int64),
@@ -179,6 +180,32 @@ class Planner:
             visitor_model=request.visitor_model,
             params=request.params,
         )
+
+    def _distances_to(self, nav: Any, xy: tuple[float, float]) -> np.ndarray:
+        """Path lengths to a destination's exit point: scenario data, computed once and kept."""
+        key = (float(nav.resolution_m), round(xy[0], 6), round(xy[1], 6))
+        d = self._dest_distances.get(key)
+        if d is None:
+            d = nav.distances_from(*xy)
+            d.setflags(write=False)
+            with self._lock:
+                if len(self._dest_distances) > 256:
+                    self._dest_distances.clear()
+                self._dest_distances[key] = d
+        return d
+
+    def _score(self, vis: Any, res: float, name: str, eye_height_m: float) -> np.ndarray:
+        """A landmark's score layer at an eye height, interpolated once and kept."""
+        key = (res, name, round(eye_height_m, 6))
+        layer = self._scores.get(key)
+        if layer is None:
+            layer = vis.score(name, eye_height_m)
+            layer.setflags(write=False)
+            with self._lock:
+                if len(self._scores) > 1024:  # many distinct heights: start over
+                    self._scores.clear()
+                self._scores[key] = layer
+        return layer
 
     def plan(self, request: PlanRequest) -> PlanResult:
         """Where the guide and the visitor should stand, and which landmark to point at."""
@@ -211,6 +238,23 @@ def _snap(nav: Any, p: Point2, who: str) -> tuple[int, int]:
     except RequestError as exc:
         raise RequestError(f"{who} position: {exc}") from None
     return (int(cell[0]), int(cell[1]))
+
+
+def _exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[float, float]:
+    """Where the visitor leaves the grid on the way to (x, y) (§V-A): the point itself on a free
+    cell, else the centre of the reachable free cell nearest it (as NavGrid.exit_point, reusing
+    the visitor's path lengths instead of running Dijkstra again)."""
+    cell = nav.cell_of(x, y)
+    if cell is not None and nav.free[cell]:
+        return (float(x), float(y))
+    X, Y = nav.centers()
+    d2 = np.where(np.isfinite(d_visitor), (X - x) ** 2 + (Y - y) ** 2, np.inf)
+    best = int(np.argmin(d2))
+    if not math.isfinite(float(d2.flat[best])):
+        raise RequestError(f"destination ({x:.2f}, {y:.2f}): no free cell is reachable")
+    iy, ix = divmod(best, nav.shape[1])
+    cx, cy = nav.center_of(iy, ix)
+    return (float(cx), float(cy))
 
 
 def _fmt(pose: Pose2 | None) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -28,7 +29,7 @@ from svp.constraints import (
     ring_for,
     visitor_threshold,
 )
-from svp.cost import CostTerms, CostWeights, eq1_cost
+from svp.cost import CostTerms, CostWeights, angles_from_sides, eq1_base, eq1_cost
 from svp.models import GuideModel, PlannerParams, VisitorModel
 
 log = logging.getLogger(__name__)
@@ -72,10 +73,11 @@ class Problem:
     def shape(self) -> tuple[int, int]:
         return (int(self.free.shape[0]), int(self.free.shape[1]))
 
-    def cell_xy(self, flat: np.ndarray) -> np.ndarray:
-        """Centres (x, y) of flat cell indices, [n, 2]."""
-        nx = self.shape[1]
-        iy, ix = np.divmod(np.asarray(flat, dtype=np.int64), nx)
+    @cached_property
+    def _centres_xy(self) -> np.ndarray:
+        """[ny * nx, 2] centres of every cell, by flat index (computed once per problem)."""
+        ny, nx = self.shape
+        iy, ix = np.divmod(np.arange(ny * nx), nx)
         return np.stack(
             [
                 self.origin_xy[0] + ix * self.resolution_m,
@@ -84,10 +86,16 @@ class Problem:
             axis=-1,
         )
 
+    def cell_xy(self, flat: np.ndarray) -> np.ndarray:
+        """Centres (x, y) of flat cell indices, [n, 2]."""
+        return np.asarray(self._centres_xy[np.asarray(flat, dtype=np.int64)])
+
     def eyes(self, flat: np.ndarray, eye_height_m: float) -> np.ndarray:
-        xy = self.cell_xy(flat)
-        z = np.full((len(xy), 1), self.floor_z + eye_height_m)
-        return np.concatenate([xy, z], axis=1)
+        """Eye positions [n, 3] of agents standing on flat cells."""
+        out = np.empty((len(flat), 3))
+        out[:, :2] = self._centres_xy[np.asarray(flat, dtype=np.int64)]
+        out[:, 2] = self.floor_z + eye_height_m
+        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,8 +114,6 @@ class Evaluation:
     visitor_valid: np.ndarray  # bool[S]
     free_cells: int
     out_of_range_cells: int
-    best_guide_score: tuple[float, int]  # (score, landmark) where the guide saw best
-    best_visitor_score: tuple[float, int]  # (effective score, landmark), among guide-valid states
 
     @property
     def states_evaluated(self) -> int:
@@ -119,13 +125,34 @@ class Evaluation:
             self.problem, self.guide_cell[[state]], self.visitor_cell[[state]], np.array([entry])
         )
 
+    def _best_scores(self) -> tuple[float, int, float, int]:
+        """Best guide score over the guide cells, and best visitor score (x acuity) where the
+        guide sees the same landmark: what came closest to the visibility constraints."""
+        p = self.problem
+        L = len(p.landmark_names)
+        g_score, g_lm, v_score, v_lm = -np.inf, -1, -np.inf, -1
+        if not len(self.guide_cell):
+            return g_score, g_lm, v_score, v_lm
+        gs = p.guide_score.reshape(L, -1)
+        vs = p.visitor_score.reshape(L, -1) * p.visitor_model.acuity
+        vcell = np.where(self.visitor_valid, self.visitor_cell, 0)
+        for lm in np.unique(p.entry_landmark):
+            best_g = float(gs[lm, self.guide_cell].max())
+            if best_g > g_score:
+                g_score, g_lm = best_g, int(lm)
+            seen = self.visitor_valid & (gs[lm, self.guide_cell] >= p.params.v_min_guide)
+            if seen.any():
+                best_v = float(vs[lm, vcell[seen]].max())
+                if best_v > v_score:
+                    v_score, v_lm = best_v, int(lm)
+        return g_score, g_lm, v_score, v_lm
+
     def reason(self) -> str:
         """Which constraint ruled out what, for a no_solution answer."""
         p = self.problem
         counts = np.bincount(self.stage[self.visitor_valid], minlength=STAGE_OK + 1)
         parts = [f"{counts[i]} by {STAGE_NAMES[i]}" for i in range(STAGE_OK) if counts[i]]
-        g_score, g_lm = self.best_guide_score
-        v_score, v_lm = self.best_visitor_score
+        g_score, g_lm, v_score, v_lm = self._best_scores()
         hints = []
         if counts[STAGE_GUIDE_VISIBILITY] and g_lm >= 0:
             hints.append(
@@ -224,76 +251,39 @@ def evaluate(problem: Problem) -> Evaluation:
     expandable = visitor_valid & (t_state + min_dur < t_max)
 
     L = len(p.landmark_names)
-    gscore = p.guide_score.reshape(L, -1)
-    vscore = p.visitor_score.reshape(L, -1) * p.visitor_model.acuity  # effective score
-    gvis = gscore >= p.params.v_min_guide
+    E = len(p.entry_landmark)
+    lm_of = p.entry_landmark
+    gvis = p.guide_score.reshape(L, -1) >= p.params.v_min_guide
     vvis = p.visitor_score.reshape(L, -1) >= visitor_threshold(p.params, p.visitor_model)
     guide_eyes = p.eyes(guide_cells, p.guide_model.eye_height_m)
     elev = elevation_rad(guide_eyes[None, :, :], p.landmark_center[:, None, :])  # [L, G]
     elev_ok = elev <= p.guide_model.max_pointing_elevation_rad
-    gpos = np.arange(len(gcell)) // max(K, 1)
     d_dest = p.d_destination_m.reshape(len(p.d_destination_m), -1)
+    dest_ok = np.isfinite(d_dest)
 
-    stage = np.full(len(gcell), -1, dtype=np.int64)
-    s_list: list[np.ndarray] = []
-    e_list: list[np.ndarray] = []
-    best_g = (-np.inf, -1)
-    best_v = (-np.inf, -1)
-    for e in range(len(p.entry_landmark)):
-        lm = int(p.entry_landmark[e])
-        ok_g = gvis[lm, gcell]
-        ok_v = vvis[lm, vsafe] & visitor_valid
-        ok_el = elev_ok[lm, gpos]
-        ok_t = (t_state + p.entry_duration_s[e] < t_max) & np.isfinite(
-            d_dest[p.entry_destination[e], vsafe]
-        )
-        st = np.where(
-            ~ok_g,
-            STAGE_GUIDE_VISIBILITY,
-            np.where(
-                ~ok_v,
-                STAGE_VISITOR_VISIBILITY,
-                np.where(~ok_el, STAGE_ELEVATION, np.where(~ok_t, STAGE_TIME, STAGE_BODIES)),
-            ),
-        )
-        np.maximum(stage, st, out=stage)
-        if G:
-            gs = float(gscore[lm, guide_cells].max())
-            if gs > best_g[0]:
-                best_g = (gs, lm)
-            seen_g = visitor_valid & ok_g
-            if seen_g.any():
-                vs = float(vscore[lm, vsafe[seen_g]].max())
-                if vs > best_v[0]:
-                    best_v = (vs, lm)
-        passing = np.flatnonzero(st == STAGE_BODIES)
-        s_list.append(passing)
-        e_list.append(np.full(len(passing), e, dtype=np.int64))
+    # [E, S] stage of each (entry, state): the first failing constraint, in STAGE order
+    # (assignments in reverse order, so the earliest failure is the one that stays)
+    st = np.full((E, len(gcell)), STAGE_BODIES, dtype=np.int8)
+    st[(t_state[None, :] >= (t_max - p.entry_duration_s)[:, None])] = STAGE_TIME
+    st[~dest_ok[p.entry_destination][:, vsafe]] = STAGE_TIME
+    st[~np.repeat(elev_ok[lm_of], K, axis=1)] = STAGE_ELEVATION
+    st[~(vvis[lm_of][:, vsafe] & visitor_valid[None, :])] = STAGE_VISITOR_VISIBILITY
+    st[~np.repeat(gvis[lm_of][:, guide_cells], K, axis=1)] = STAGE_GUIDE_VISIBILITY
+    stage = st.max(axis=0).astype(np.int64) if E else np.full(len(gcell), -1, dtype=np.int64)
+    e_idx, s_idx = np.nonzero(st == STAGE_BODIES)
+    del st
 
     cost_s = np.full(len(gcell), np.inf)
     entry_s = np.full(len(gcell), -1, dtype=np.int64)
-    s_idx = np.concatenate(s_list) if s_list else np.zeros(0, dtype=np.int64)
-    e_idx = np.concatenate(e_list) if e_list else np.zeros(0, dtype=np.int64)
     if len(s_idx):
-        lm_idx = p.entry_landmark[e_idx]
-        clear = bodies_clear(
-            guide_eye=p.eyes(gcell[s_idx], p.guide_model.eye_height_m),
-            visitor_eye=p.eyes(vcell[s_idx], p.visitor_model.eye_height_m),
-            landmark_center=p.landmark_center[lm_idx],
-            floor_z=p.floor_z,
-            guide=p.guide_model,
-            visitor=p.visitor_model,
-            head_clearance_m=p.params.head_clearance_m,
+        clear, costs = _fast_costs(
+            p, ring=ring, guide_cells=guide_cells, vcell=vcell, off=off, s_idx=s_idx, e_idx=e_idx
         )
-        s_idx, e_idx = s_idx[clear], e_idx[clear]
+        s_idx, e_idx, costs = s_idx[clear], e_idx[clear], costs[clear]
         stage[s_idx] = STAGE_OK
-        costs = _cost_of(p, gcell[s_idx], vcell[s_idx], e_idx).cost
-        order = np.lexsort((costs, s_idx))
-        s_sorted = s_idx[order]
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = s_sorted[1:] != s_sorted[:-1]
-        cost_s[s_sorted[first]] = costs[order][first]
-        entry_s[s_sorted[first]] = e_idx[order][first]
+        np.minimum.at(cost_s, s_idx, costs)
+        best = costs == cost_s[s_idx]  # ties: any of the cheapest entries will do
+        entry_s[s_idx[best]] = e_idx[best]
 
     n_free = int(np.count_nonzero(free))
     return Evaluation(
@@ -309,9 +299,86 @@ def evaluate(problem: Problem) -> Evaluation:
         visitor_valid=visitor_valid,
         free_cells=n_free,
         out_of_range_cells=n_free - G,
-        best_guide_score=(float(best_g[0]), int(best_g[1])),
-        best_visitor_score=(float(best_v[0]), int(best_v[1])),
     )
+
+
+def _fast_costs(
+    p: Problem,
+    *,
+    ring: Ring,
+    guide_cells: np.ndarray,
+    vcell: np.ndarray,
+    off: np.ndarray,
+    s_idx: np.ndarray,
+    e_idx: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Body constraint and eq. (1) for many (state, entry) tuples at once.
+
+    Everything that depends on one agent and one landmark (vectors, distances) is computed once
+    per cell and gathered; the triangle's angles come from its sides. Bodies are first tested in
+    2D (does the sight line's shadow on the floor cross the other's disc?) and only those that
+    do get the exact segment-cylinder test.
+    """
+    K = ring.size
+    gm, vm, pr = p.guide_model, p.visitor_model, p.params
+    g_z, v_z = p.floor_z + gm.eye_height_m, p.floor_z + vm.eye_height_m
+    lc = p.landmark_center
+    gxy = p.cell_xy(guide_cells)
+    gl = lc[:, None, :2] - gxy[None, :, :]  # [L, G, 2]
+    gl_h = np.hypot(gl[..., 0], gl[..., 1])
+    gl_d = np.hypot(gl_h, lc[:, 2, None] - g_z)
+    used = np.unique(vcell[s_idx])  # visitor cells that occur
+    vxy = p.cell_xy(used)
+    vl = lc[:, None, :2] - vxy[None, :, :]  # [L, U, 2]
+    vl_h = np.hypot(vl[..., 0], vl[..., 1])
+    vl_d = np.hypot(vl_h, lc[:, 2, None] - v_z)
+    off_m = ring.offsets[:, ::-1].astype(float) * p.resolution_m  # (dx, dy) guide -> visitor
+    gv_d = np.hypot(ring.distances_m, v_z - g_z)
+
+    lm = p.entry_landmark[e_idx]
+    gp = s_idx // K
+    k = off[s_idx]
+    vu = np.searchsorted(used, vcell[s_idx])
+
+    def near_2d(a: np.ndarray, seg: np.ndarray, seg_len: np.ndarray, r: float) -> np.ndarray:
+        # distance from point a to the segment 0 -> seg, in the floor plane, <= r
+        with np.errstate(invalid="ignore", divide="ignore"):
+            proj = np.where(seg_len > 1e-9, np.einsum("ij,ij->i", a, seg) / seg_len, 0.0)
+        pc = np.clip(proj, 0.0, seg_len)
+        d2 = np.einsum("ij,ij->i", a, a) - 2.0 * pc * proj + pc * pc
+        return np.asarray(d2 <= r * r + 1e-12)
+
+    guide_near = near_2d(-off_m[k], vl[lm, vu], vl_h[lm, vu], gm.body_radius_m)
+    visitor_near = near_2d(off_m[k], gl[lm, gp], gl_h[lm, gp], vm.body_radius_m)
+    clear = np.ones(len(s_idx), dtype=bool)
+    check = np.flatnonzero(guide_near | visitor_near)
+    if len(check):
+        clear[check] = bodies_clear(
+            guide_eye=p.eyes(guide_cells[gp[check]], gm.eye_height_m),
+            visitor_eye=p.eyes(vcell[s_idx[check]], vm.eye_height_m),
+            landmark_center=lc[lm[check]],
+            floor_z=p.floor_z,
+            guide=gm,
+            visitor=vm,
+            head_clearance_m=pr.head_clearance_m,
+        )
+
+    w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
+    vflat = vcell[s_idx]
+    d_g = p.d_guide_m.ravel()[guide_cells[gp]]
+    base = eq1_base(
+        w=w,
+        d_guide_m=d_g,
+        d_visitor_m=p.d_visitor_m.ravel()[vflat],
+        d_destination_m=p.d_destination_m.reshape(len(p.d_destination_m), -1)[
+            p.entry_destination[e_idx], vflat
+        ],
+        route_duration_s=p.entry_duration_s[e_idx],
+        route_complexity=p.entry_complexity[e_idx],
+        visitor_score=p.visitor_score.reshape(len(lc), -1)[lm, vflat] * vm.acuity,
+    )
+    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[lm, vu], gl_d[lm, gp])
+    return clear, base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)
 
 
 def exhaustive(ev: Evaluation) -> SearchOutcome:
@@ -383,6 +450,7 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
     r_dy, r_dx, r_k = rules[:, :, 0], rules[:, :, 1], rules[:, :, 2]
     closed = np.zeros(total, dtype=bool)
     seen = np.zeros(total, dtype=bool)
+    stamp = np.zeros(total, dtype=np.int64)
     closed[seed] = seen[seed] = True
     frontier = np.array([seed], dtype=np.int64)
     best_id, best_cost = seed, float(cost[seed])
@@ -396,10 +464,12 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
         nix = ix[:, None] + r_dx[k]
         nk = r_k[k]
         ok = (nk >= 0) & (niy >= 0) & (niy < ny) & (nix >= 0) & (nix < nx)
-        nid = np.unique(((niy * nx + nix) * K + nk)[ok])
+        nid = ((niy * nx + nix) * K + nk)[ok]
         nid = nid[~closed[nid]]
         if not nid.size:
             break
+        stamp[nid] = np.arange(len(nid))  # keep one copy of each id, without sorting
+        nid = nid[stamp[nid] == np.arange(len(nid))]
         closed[nid] = True
         seen[nid] = True
         frontier = nid
