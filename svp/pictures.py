@@ -269,11 +269,19 @@ def _nice_length(x: float) -> float:
     return p
 
 
-def _setup_map_axes(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> float:
+def _setup_map_axes(
+    ax: Axes,
+    scenario: Scenario,
+    navgrid: NavGrid | None,
+    include: Sequence[tuple[float, float]] = (),
+) -> float:
+    """Limits over the map (and the points to ``include``, e.g. a destination off the map)."""
     xmin, ymin, xmax, ymax = scenario.bounds_xy
     if navgrid is not None:
         gx0, gy0, gx1, gy1 = navgrid.bounds_xy
         xmin, ymin, xmax, ymax = min(xmin, gx0), min(ymin, gy0), max(xmax, gx1), max(ymax, gy1)
+    for x, y in include:
+        xmin, ymin, xmax, ymax = min(xmin, x), min(ymin, y), max(xmax, x), max(ymax, y)
     pad = 0.03 * max(xmax - xmin, ymax - ymin, 1.0)
     ax.set_xlim(xmin - pad, xmax + pad)
     ax.set_ylim(ymin - pad, ymax + pad)
@@ -302,11 +310,19 @@ def _map_figure(scenario: Scenario) -> tuple[Figure, Axes]:
 def _safe_path(
     navgrid: NavGrid | None, start: tuple[float, float], goal: tuple[float, float]
 ) -> np.ndarray | None:
-    """The navgrid's shortest path, or a straight segment when there is no grid path."""
+    """The navgrid's shortest path from start to goal (None, logged, when there is none).
+
+    A goal off the free floor (a destination where the visitor leaves the map) is reached
+    through the grid's exit point towards it, then a straight last leg.
+    """
     if navgrid is None:
         return np.array([start, goal])
     try:
-        path = navgrid.path(start, goal)
+        try:
+            path = navgrid.path(start, goal)
+        except RequestError:
+            exit_xy = navgrid.exit_point(goal[0], goal[1], from_xy=start)
+            path = navgrid.path(start, exit_xy)
     except RequestError as exc:
         log.warning("no path drawn: %s", exc)
         return None
@@ -337,16 +353,16 @@ def draw_plan(
     arrow_m: float | None = None,
 ) -> list[Label]:
     """Everything of the plan on one map axes; returns the landmark labels to place last."""
-    span = _setup_map_axes(ax, scenario, navgrid)
-    draw_floor_plan(ax, scenario, navgrid)
-    pointed = result.landmark
-    labels = draw_landmarks(ax, scenario, pointed=pointed)
-    arrow_m = max(0.5, span / 40.0) if arrow_m is None else arrow_m
     g0, v0 = request.guide.as_tuple(), request.visitor.as_tuple()
     dest = request.destination.as_tuple()
     route = _chosen_route(request, result)
     if route is not None and route.destination is not None:
         dest = route.destination.as_tuple()
+    span = _setup_map_axes(ax, scenario, navgrid, include=(g0, v0, dest))
+    draw_floor_plan(ax, scenario, navgrid)
+    pointed = result.landmark
+    labels = draw_landmarks(ax, scenario, pointed=pointed)
+    arrow_m = max(0.5, span / 40.0) if arrow_m is None else arrow_m
 
     ok = result.status == "ok" and result.guide is not None and result.visitor is not None
     if ok:
