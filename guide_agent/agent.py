@@ -1,8 +1,9 @@
 """The guide agent: the behaviour tree of the guiding task, ticked over Zenoh, and the planner
 served as the ``guide/{r}/svp/plan`` queryable (``guide-agent run SCENARIO``).
 
-Threads: one tick thread owns the tree and every subscription (polled, never blocking); one
-worker plans for the tree, another for the queryable, so a slow query never delays the task.
+Threads: one tick thread owns the tree and every subscription (polled, never blocking); it
+ticks every ``tick_period_s``, and at once when a request or an answer arrives. One worker
+plans for the tree, another for the queryable, so a slow query never delays the task.
 
 Request policy: a GuidanceRequest for an unknown destination is ``rejected`` at once; otherwise
 it waits in a FIFO queue of ``queue_size`` requests beside the one in service, and one more is
@@ -135,6 +136,8 @@ class GuideAgent:
         self._last_phase: tuple[str | None, str] | None = None
         self._statuses: dict[str, Status] = {}
         self._stop = threading.Event()
+        self._wake = threading.Event()  # a request or an answer arrived: tick now
+        self._wake_subs: list[zenoh.Subscriber[None]] = []
         self._thread: threading.Thread | None = None
         self._queryable: zenoh.Queryable[None] | None = None
         self._token: zenoh.LivelinessToken | None = None
@@ -150,6 +153,8 @@ class GuideAgent:
         if self._thread is not None:
             return
         self.bus.open()
+        for key in (self.keys.dialogue_request, self.keys.dialogue_answer):
+            self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
         self._queryable = self.session.declare_queryable(self.keys.svp_plan, self._on_query)
         self.tree.setup(timeout=5.0)
         self._token = self.session.liveliness().declare_token(self.keys.alive(AGENT))
@@ -163,8 +168,12 @@ class GuideAgent:
         if self._thread is None:
             return
         self._stop.set()
+        self._wake.set()
         self._thread.join(timeout=5.0)
         self._thread = None
+        for sub in self._wake_subs:
+            sub.undeclare()
+        self._wake_subs.clear()
         try:
             self.root.stop(Status.INVALID)  # pre-empts running behaviours: NavCancel etc.
         except Exception:
@@ -201,6 +210,10 @@ class GuideAgent:
 
     # --- the tick ---------------------------------------------------------------------------
 
+    def _on_wake(self, _sample: zenoh.Sample) -> None:
+        """Zenoh thread: a request or an answer should not wait for the next tick."""
+        self._wake.set()
+
     def _loop(self) -> None:
         period = self.config.tick_period_s
         last_start: float | None = None
@@ -213,7 +226,9 @@ class GuideAgent:
             self.tick_once()
             self.tick_durations_s.append(time.monotonic() - start)
             next_at = max(next_at + period, time.monotonic())
-            self._stop.wait(max(0.0, next_at - time.monotonic()))
+            if self._wake.wait(max(0.0, next_at - time.monotonic())):
+                self._wake.clear()
+                next_at = time.monotonic()  # the early tick restarts the period
 
     def tick_once(self) -> None:
         """One tick: pull Zenoh, take new requests, tick the tree, publish phase changes.
