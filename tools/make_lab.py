@@ -53,7 +53,7 @@ WINDOW_SILL_M = 1.2
 APT_DOOR_Y_M = (7.4, 8.4)
 BEDROOM_X1_M = 21.5  # east partition of the bedroom
 BEDROOM_Y1_M = 6.6  # north partition of the bedroom
-BEDROOM_DOOR_X_M = (18.2, 19.2)
+BEDROOM_DOOR_X_M = (20.2, 21.2)
 
 #: rooms north of the corridor: name -> (x span, door x span or None for an open doorway)
 ROOMS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
@@ -459,8 +459,9 @@ def scenario_doc() -> dict[str, object]:
         "mesh": "lab.glb",
         "up": "y",
         "floor_z": 0.0,
-        # the presets' and the robot's eyes, and the paper's Fig. 3 heights (1.5, 1.9 m)
-        "grid": {"resolution_m": 0.4, "eye_heights_m": [1.1, 1.25, 1.5, 1.6, 1.9]},
+        # the presets' and the robot's eyes (the sill is at 1.2 m: no interpolation across it),
+        # and the paper's Fig. 3 heights (1.5, 1.9 m)
+        "grid": {"resolution_m": 0.4, "eye_heights_m": [1.1, 1.2, 1.25, 1.5, 1.6, 1.9]},
         "guide": {"base": list(BASE_XY)},
         "landmarks": [{"name": k, "nodes": v} for k, v in LANDMARKS.items()],
         "destinations": destinations(),

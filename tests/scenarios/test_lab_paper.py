@@ -49,8 +49,8 @@ def test_fig3_4_high_sign_behind_the_lintel_hidden_from_taller_eyes(
 
 def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner) -> None:
     """Fig. 7: the same request, only the visitor's height differs: the adult is shown the
-    bed through the window; the child, who cannot see over the sill, is guided into the
-    apartment or shown another landmark."""
+    bed through the window; the child, who cannot see over the sill, is shown another
+    landmark, or, when the bed is the only one, guided into the apartment."""
     guide = GuideModel(max_range_m=10.0)
     adult, child = (
         plan(
@@ -69,8 +69,23 @@ def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner
     assert walked_m(adult, WINDOW) < 1.0
     assert adult.visitor is not None and not _inside_apartment(adult.visitor.x, adult.visitor.y)
     assert child.visitor is not None
-    guided_in = child.landmark == "bed" and walked_m(child, WINDOW) >= 2.0
+    guided_in = child.landmark == "bed" and _inside_apartment(child.visitor.x, child.visitor.y)
     assert guided_in or child.landmark != "bed"
+    # the paper's request names the bed only: then the child is guided into the apartment
+    only_bed = [lm for lm in lab.scenario.landmark_requests("bedroom") if lm.name == "bed"]
+    child_bed = lab.plan(
+        lab.request_for(
+            "bedroom",
+            guide_xy=WINDOW.guide_xy,
+            visitor_xy=WINDOW.visitor_xy,
+            visitor_model=preset(lab, "child"),
+            guide_model=guide,
+            params=PlannerParams(prefer_start=False),
+        ).model_copy(update={"landmarks": only_bed})
+    )
+    assert child_bed.status == "ok", child_bed.reason
+    assert child_bed.visitor is not None and child_bed.guiding
+    assert _inside_apartment(child_bed.visitor.x, child_bed.visitor.y)
     # the window's sill is what hides the bed from the child where the adult stands
     grids = lab.grids(RES)
     cell = grids.navgrid.nearest_free(adult.visitor.x, adult.visitor.y)
