@@ -475,10 +475,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     out: Path = args.out_dir
-    sb = build_geometry()
-    sb.write_glb(out / "lab.glb")
-    (out / "scenario.toml").write_text(toml_text(scenario_doc(), comment=GENERATED_COMMENT))
-    log.info("wrote %s (%d faces)", out / "scenario.toml", sb.face_count())
+    try:
+        sb = build_geometry()
+        sb.write_glb(out / "lab.glb")
+        (out / "scenario.toml").write_text(toml_text(scenario_doc(), comment=GENERATED_COMMENT))
+        log.info("wrote %s (%d faces)", out / "scenario.toml", sb.face_count())
+    except OSError as exc:
+        print(f"make_lab: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     return 0
 
 
