@@ -124,15 +124,19 @@ def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Pl
     assert "door under that sign" in lab.scenario.route_text("restroom", "restroom_sign")
 
 
-def test_every_destination_gets_a_plan_from_the_base_with_defaults(lab: Planner) -> None:
-    """The scenario's defaults give sensible plans: an adult at the robot's base is sent to
-    every destination by one of its routes."""
+@pytest.mark.parametrize("visitor", ["adult", "tall_adult", "child", "wheelchair", "hurry"])
+def test_every_destination_gets_a_plan_from_the_base_with_defaults(
+    lab: Planner, visitor: str
+) -> None:
+    """The scenario's defaults give sensible plans: a visitor at the robot's base (the adult,
+    and every other preset) is sent to every destination by one of its routes."""
     base = lab.scenario.base
     for dest in lab.scenario.spec.destinations:
         result = plan(
             lab,
             dest.name,
             Start((base.x, base.y), (base.x + 0.8, base.y)),
+            visitor=preset(lab, visitor),
         )
         assert result.status == "ok", f"{dest.name}: {result.reason}"
         assert result.landmark in {r.landmark for r in dest.routes}

@@ -148,15 +148,18 @@ def test_sec5e_the_cheaper_of_two_routes_is_chosen_and_named(
     assert (alone[other].cost or 0.0) > (joint.cost or 0.0)
 
 
-def test_every_shop_gets_a_plan_from_the_base_with_defaults(mall: Planner) -> None:
-    """The scenario's defaults give sensible plans: an adult at the robot's base, default
-    robot and parameters, is sent to every shop by one of that shop's routes."""
+@pytest.mark.parametrize("visitor", ["adult", "tall_adult", "child", "wheelchair", "hurry"])
+def test_every_shop_gets_a_plan_from_the_base_with_defaults(mall: Planner, visitor: str) -> None:
+    """The scenario's defaults give sensible plans: a visitor at the robot's base (the adult,
+    and every other preset), default robot and parameters, is sent to every shop by one of
+    that shop's routes."""
     base = mall.scenario.base
     for dest in mall.scenario.spec.destinations:
         result = plan(
             mall,
             dest.name,
             Start((base.x, base.y), (base.x + 0.8, base.y)),
+            visitor=preset(mall, visitor),
         )
         assert result.status == "ok", f"{dest.name}: {result.reason}"
         assert result.landmark in {r.landmark for r in dest.routes}
