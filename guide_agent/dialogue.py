@@ -81,6 +81,13 @@ def wait_for_token(
     return False
 
 
+def check_answers(answers: list[str]) -> None:
+    """ValueError (one line) naming the first answer that is not seen, not_seen, yes or no."""
+    bad = [a for a in answers if a not in (*_SEEN_ANSWERS, *_FOLLOW_ANSWERS)]
+    if bad:
+        raise ValueError(f"unknown answer {bad[0]!r}: expected seen, not_seen, yes or no")
+
+
 class ScriptedDialogue:
     """Asks for each destination in turn and answers from a script.
 
@@ -103,9 +110,7 @@ class ScriptedDialogue:
         """``pause_s``: wall time between one result and the next request (the next visitor
         steps up); ``agent_wait_s``: how long to wait for the agent's subscribers;
         ``on_line``: called with a readable line for every utterance and result."""
-        bad = [a for a in answers if a not in (*_SEEN_ANSWERS, *_FOLLOW_ANSWERS)]
-        if bad:
-            raise ValueError(f"unknown answer {bad[0]!r}: expected seen, not_seen, yes or no")
+        check_answers(answers)
         self.session = session
         self.keys = keys
         self.requests = list(requests)
@@ -225,6 +230,7 @@ class ScriptedDialogue:
                 pub_request.put(request.to_bytes())
                 if not self._serve(request, pub_answer):
                     return
+            self._linger()
         finally:
             self._done.set()
             pub_request.undeclare()
@@ -257,6 +263,21 @@ class ScriptedDialogue:
                 log.info("visitor answers %s", answer)
                 pub_answer.put(VisitorAnswer(request_id=request.request_id, act=answer).to_bytes())
 
+    def _linger(self, wait_s: float = 0.2) -> None:
+        """Keep what the robot still says after the last result (other keys, other order)."""
+        deadline = time.monotonic() + wait_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                event = self._events.get(timeout=left)
+            except queue.Empty:
+                return
+            if isinstance(event, Utterance):
+                with self._lock:
+                    self.transcript.append(event)
+                self._emit(format_utterance(event))
+            elif event is None:
+                return
+
     def _emit(self, line: str) -> None:
         if self.on_line is not None:
             self.on_line(line)
@@ -277,29 +298,37 @@ _KEYBOARD_ANSWERS: dict[str, AnswerAct] = {
 }
 
 
-def run_interactive(*, session: zenoh.Session, keys: Keys, visitor_id: str) -> int:
+def run_interactive(
+    *, session: zenoh.Session, keys: Keys, visitor_id: str, agent_wait_s: float = 10.0
+) -> int:
     """Type a destination to ask the way; answer the robot's questions with y/n."""
     pending: dict[str, Utterance] = {}
     lock = threading.Lock()
+    out_lock = threading.Lock()  # callbacks run on several Zenoh threads
+
+    def emit(*lines: str) -> None:
+        with out_lock:
+            for line in lines:
+                print(line, flush=True)
 
     def on_say(sample: zenoh.Sample) -> None:
         u = decode(Utterance, sample.payload.to_bytes(), key=str(sample.key_expr))
         if u is None:
             return
-        print(format_utterance(u), flush=True)
         if u.act in ("check_seen", "ask_to_follow"):
             with lock:
                 pending["question"] = u
             hint = "seen? [y/n]" if u.act == "check_seen" else "follow? [y/n]"
-            print(hint, flush=True)
+            emit(format_utterance(u), hint)
+        else:
+            emit(format_utterance(u))
 
     def on_result(sample: zenoh.Sample) -> None:
         r = decode(TaskResult, sample.payload.to_bytes(), key=str(sample.key_expr))
         if r is not None:
             with lock:
                 pending.clear()
-            print(format_result(r), flush=True)
-            print("where to? (a destination name, or quit)", flush=True)
+            emit(format_result(r), "where to? (a destination name, or quit)")
 
     handles: list[Any] = [
         session.declare_subscriber(keys.dialogue_say, on_say),
@@ -308,7 +337,13 @@ def run_interactive(*, session: zenoh.Session, keys: Keys, visitor_id: str) -> i
     ]
     pub_request = session.declare_publisher(keys.dialogue_request)
     pub_answer = session.declare_publisher(keys.dialogue_answer)
-    print("where to? (a destination name, or quit)", flush=True)
+    never = threading.Event()
+    if not (
+        wait_for_token(session, keys.alive(AGENT), timeout_s=agent_wait_s)
+        and wait_for_match(pub_request, timeout_s=agent_wait_s, stop=never)
+    ):
+        print(f"dialogue: no agent on {keys.prefix} yet; asking anyway", file=sys.stderr)
+    emit("where to? (a destination name, or quit)")
     n = 0
     try:
         for raw in sys.stdin:
@@ -324,7 +359,7 @@ def run_interactive(*, session: zenoh.Session, keys: Keys, visitor_id: str) -> i
                 if question.act == "check_seen" and act in ("yes", "no"):
                     act = "seen" if act == "yes" else "not_seen"
                 if act is None:
-                    print("answer y or n", flush=True)
+                    emit("answer y or n")
                     with lock:
                         pending["question"] = question
                     continue
@@ -364,7 +399,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="ANSWER",
-        choices=["seen", "not_seen", "yes", "no"],
         help="next scripted answer (repeatable; check_seen defaults to seen, ask_to_follow to yes)",
     )
     parser.add_argument("--visitor-id", default="visitor", help="the visitor's id")
@@ -390,6 +424,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give at least one --destination NAME, or --interactive")
     if not args.timeout_s > 0.0:
         raise ValueError("--timeout-s must be > 0")
+    check_answers(args.answer)
     keys = Keys(args.robot)
     session = open_session(connect_options(args))
     try:
