@@ -22,8 +22,18 @@ log = logging.getLogger(__name__)
 
 #: Longest one navigation goal may take before it is cancelled (world seconds).
 NAV_TIMEOUT_S = 60.0
+#: Navigation that has not reported for this long is taken for dead (world seconds).
+NAV_SILENCE_S = 10.0
 
 Target = Callable[[TaskBehaviour], Pose2 | None]
+
+
+def navigation_silent(behaviour: TaskBehaviour, silence_s: float = NAV_SILENCE_S) -> bool:
+    """True when no NavState arrived for ``silence_s`` world seconds (or ever)."""
+    bus = behaviour.ctx.bus
+    return bus.nav_state_at is None or (
+        behaviour.ctx.now() - bus.nav_state_at > behaviour.ctx.scaled(silence_s)
+    )
 
 
 def robot_distance_m(behaviour: TaskBehaviour, target: Pose2 | None) -> float:
@@ -37,16 +47,24 @@ def robot_distance_m(behaviour: TaskBehaviour, target: Pose2 | None) -> float:
 class MoveTo(TaskBehaviour):
     """Drive the robot to ``target(self)`` and wait until navigation reports ``succeeded``.
 
-    Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), or after
-    ``timeout_s``; either way it leaves the robot stopped (NavCancel on timeout/pre-emption).
+    Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), falls silent
+    for ``silence_s``, or after ``timeout_s``; it leaves the robot stopped (NavCancel on
+    timeout, silence and pre-emption).
     """
 
     def __init__(
-        self, name: str, *, ctx: TaskContext, target: Target, timeout_s: float = NAV_TIMEOUT_S
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        target: Target,
+        timeout_s: float = NAV_TIMEOUT_S,
+        silence_s: float = NAV_SILENCE_S,
     ) -> None:
         super().__init__(name, ctx=ctx)
         self.target = target
         self.timeout_s = timeout_s
+        self.silence_s = silence_s
         self.goal_id: str | None = None
         self._deadline = 0.0
 
@@ -73,6 +91,9 @@ class MoveTo(TaskBehaviour):
             if nav.status in ("aborted", "canceled"):
                 detail = f": {nav.detail}" if nav.detail else ""
                 return self.fail(f"navigation {nav.status}{detail}")
+        if navigation_silent(self, self.silence_s):
+            self._cancel("navigation silent")
+            return self.fail(f"navigation has not reported for {self.silence_s:g} s")
         if self.ctx.now() >= self._deadline:
             self._cancel("timed out")
             return self.fail(f"the robot did not arrive within {self.timeout_s:g} s")

@@ -15,6 +15,8 @@ from concurrent.futures import Future
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
+from behaviours.navigation import navigation_silent
+from behaviours.perception import PERCEPTION_LOST_S, visitor_age_s
 from guide_agent.messages import GuidanceRequest, HumanState
 from svp.errors import SvpError
 from svp.models import PlanRequest, PlanResult, VisitorModel
@@ -40,13 +42,23 @@ class PlanPlacement(TaskBehaviour):
     """Ask the planner for the robot's and the visitor's placements from where both are now.
 
     Writes ``plan`` (and ``landmark``/``route``) on success. Fails, not retryable, on a planner
-    error, a timeout or ``no_solution``, with the reason on the blackboard. Landmarks listed in
-    ``excluded`` are left out of the request (fallback after the visitor did not see them).
+    error, a timeout or ``no_solution``, or when either position is stale (perception lost:
+    planning from where someone was is pointless), with the reason on the blackboard.
+    Landmarks listed in ``excluded`` are left out of the request (fallback after the visitor
+    did not see them).
     """
 
-    def __init__(self, name: str, *, ctx: TaskContext, timeout_s: float = PLAN_TIMEOUT_S) -> None:
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        timeout_s: float = PLAN_TIMEOUT_S,
+        lost_s: float = PERCEPTION_LOST_S,
+    ) -> None:
         super().__init__(name, ctx=ctx)
         self.timeout_s = timeout_s
+        self.lost_s = lost_s
         self._future: Future[PlanResult] | None = None
         self._deadline = 0.0
         self._error: str | None = None
@@ -74,8 +86,10 @@ class PlanPlacement(TaskBehaviour):
         request: GuidanceRequest = self.bb.get("request")
         visitor: HumanState | None = self.get("visitor")
         nav = self.ctx.bus.nav_state
-        if visitor is None or nav is None:
-            raise ValueError("the visitor's or the robot's position is unknown")
+        if visitor is None or visitor_age_s(self) > self.ctx.scaled(self.lost_s):
+            raise ValueError(f"lost sight of the visitor for {self.lost_s:g} s")
+        if nav is None or navigation_silent(self, self.lost_s):
+            raise ValueError(f"navigation has not reported for {self.lost_s:g} s")
         plan_request = self.ctx.planner.request_for(
             request.destination,
             guide_xy=(nav.x, nav.y),

@@ -32,7 +32,7 @@ from py_trees.decorators import FailureIsSuccess
 from behaviours.base import SetPhase, TaskBehaviour, TaskContext
 from behaviours.dialogue import Say, WaitForAnswer, landmark_words
 from behaviours.gestures import PointAt
-from behaviours.navigation import MoveTo, robot_distance_m
+from behaviours.navigation import MoveTo, navigation_silent, robot_distance_m
 from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVisitor
 from behaviours.planning import PlanPlacement
 from behaviours.task import (
@@ -130,7 +130,13 @@ class TreeBuilder:
         return Selector(name, memory=True, children=[skip_when, step])
 
     def move_to(self, name: str, target: object) -> MoveTo:
-        return MoveTo(name, ctx=self.ctx, target=target, timeout_s=self.config.nav_timeout_s)  # type: ignore[arg-type]
+        return MoveTo(
+            name,
+            ctx=self.ctx,
+            target=target,  # type: ignore[arg-type]
+            timeout_s=self.config.nav_timeout_s,
+            silence_s=self.config.perception_lost_s,
+        )
 
     # --- steps ----------------------------------------------------------------------------
 
@@ -216,7 +222,12 @@ class TreeBuilder:
             memory=True,
             children=[
                 SetPhase("planning", ctx=ctx),
-                PlanPlacement("Plan placement (SVP)", ctx=ctx, timeout_s=c.plan_timeout_s),
+                PlanPlacement(
+                    "Plan placement (SVP)",
+                    ctx=ctx,
+                    timeout_s=c.plan_timeout_s,
+                    lost_s=c.perception_lost_s,
+                ),
                 Selector("Go to the placements", memory=True, children=[guide, reposition]),
             ],
         )
@@ -330,12 +341,14 @@ class TreeBuilder:
                     self.optional(
                         "Drive back if needed",
                         skip_when=Check(
-                            "At base?",
+                            "At base, or navigation silent?",
                             ctx=ctx,
                             predicate=lambda b: (
                                 robot_distance_m(b, _base_pose(b)) <= c.base_tolerance_m
+                                or navigation_silent(b, c.perception_lost_s)
                             ),
-                            because=f"within {c.base_tolerance_m:g} m of the base",
+                            because=f"within {c.base_tolerance_m:g} m of the base, or no "
+                            f"NavState for {c.perception_lost_s:g} s",
                         ),
                         step=self.move_to("Drive to base", _base_pose),
                     ),

@@ -60,3 +60,20 @@ def test_move_times_out_and_stops_the_robot(harness: Harness, peers: FakePeers) 
     assert harness.run(move) == Status.FAILURE
     assert "did not arrive within 2 s" in harness.get("failure")
     assert harness.wait_for(lambda: bool(peers.cancels))
+
+
+def test_silent_navigation_fails_the_move_and_stops_the_robot(
+    harness: Harness, peers: FakePeers
+) -> None:
+    peers.nav_mode = "hang"
+    move = MoveTo(
+        "Move",
+        ctx=harness.ctx,
+        target=lambda b: Pose2(x=3.0, y=1.8),
+        timeout_s=600.0,
+        silence_s=2.0,
+    )
+    harness.run(move, until=lambda: bool(peers.goals))
+    peers.stop()  # navigation dies: no more NavState
+    assert harness.run(move) == Status.FAILURE
+    assert harness.get("failure") == "navigation has not reported for 2 s"

@@ -359,3 +359,21 @@ def test_run_command_prints_the_tree(desk: Desk, capsys: pytest.CaptureFixture[s
     assert main(["run", str(desk.root), "--print-tree"]) == 0
     out = capsys.readouterr().out
     assert "Guide agent" in out and "Plan placement (SVP)" in out
+
+
+def test_world_dying_mid_guiding_fails_the_task_with_the_reason(
+    system: Callable[..., System],
+) -> None:
+    s = system()
+    d = s.ask(["office"])
+    assert s.recorder.wait_for(lambda rec: bool(rec.on("nav/goal")))
+    s.world.stop()  # perception and navigation gone
+    assert d.finished(10.0), "the task never ended"
+    (result,) = d.results
+    assert result.outcome == "failed"
+    assert result.reason is not None
+    assert (
+        "lost sight of the visitor" in result.reason
+        or "navigation has not reported" in result.reason
+    )
+    assert acts(d)[-1] == "apologize"
