@@ -377,3 +377,18 @@ def test_world_dying_mid_guiding_fails_the_task_with_the_reason(
         or "navigation has not reported" in result.reason
     )
     assert acts(d)[-1] == "apologize"
+
+
+def test_visitor_stopping_mid_way_cancels_the_robots_motion_and_replans(
+    system: Callable[..., System],
+) -> None:
+    s = system(follow="stop-after:0.5", follow_stall_s=1.0, max_replans=1)
+    d = s.serve(["office"])
+    (result,) = d.results
+    first_goal = s.recorder.on("nav/goal")[0]["goal_id"]
+    cancelled = [c["goal_id"] for c in s.recorder.on("nav/cancel")]
+    assert first_goal in cancelled  # the robot stopped instead of leaving the visitor behind
+    assert s.phases(result.request_id).count("planning") == 2
+    assert result.outcome == "failed" and result.reason is not None
+    assert "stopped following" in result.reason and "gave up after 1 re-plan(s)" in result.reason
+    assert near(s.robot_xy(), BASE_XY)
