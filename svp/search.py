@@ -323,39 +323,49 @@ def _fast_costs(
     gm, vm, pr = p.guide_model, p.visitor_model, p.params
     g_z, v_z = p.floor_z + gm.eye_height_m, p.floor_z + vm.eye_height_m
     lc = p.landmark_center
+    L, G = len(lc), len(guide_cells)
+    N = p.shape[0] * p.shape[1]
+    # per (landmark, guide cell) and (landmark, any cell): floor-plane vectors and distances,
+    # flattened so that each tuple needs one index per agent
     gxy = p.cell_xy(guide_cells)
-    gl = lc[:, None, :2] - gxy[None, :, :]  # [L, G, 2]
-    gl_h = np.hypot(gl[..., 0], gl[..., 1])
-    gl_d = np.hypot(gl_h, lc[:, 2, None] - g_z)
-    used = np.unique(vcell[s_idx])  # visitor cells that occur
-    vxy = p.cell_xy(used)
-    vl = lc[:, None, :2] - vxy[None, :, :]  # [L, U, 2]
-    vl_h = np.hypot(vl[..., 0], vl[..., 1])
-    vl_d = np.hypot(vl_h, lc[:, 2, None] - v_z)
-    off_m = ring.offsets[:, ::-1].astype(float) * p.resolution_m  # (dx, dy) guide -> visitor
+    gl_x = (lc[:, None, 0] - gxy[None, :, 0]).ravel()
+    gl_y = (lc[:, None, 1] - gxy[None, :, 1]).ravel()
+    gl_h = np.hypot(gl_x, gl_y)
+    gl_d = np.hypot(gl_h, np.repeat(lc[:, 2] - g_z, G))
+    cxy = p.cell_xy(np.arange(N))
+    vl_x = (lc[:, None, 0] - cxy[None, :, 0]).ravel()
+    vl_y = (lc[:, None, 1] - cxy[None, :, 1]).ravel()
+    vl_h = np.hypot(vl_x, vl_y)
+    vl_d = np.hypot(vl_h, np.repeat(lc[:, 2] - v_z, N))
+    off_x = ring.offsets[:, 1].astype(float) * p.resolution_m  # guide -> visitor
+    off_y = ring.offsets[:, 0].astype(float) * p.resolution_m
     gv_d = np.hypot(ring.distances_m, v_z - g_z)
 
     lm = p.entry_landmark[e_idx]
     gp = s_idx // K
     k = off[s_idx]
-    vu = np.searchsorted(used, vcell[s_idx])
+    vflat = vcell[s_idx]
+    gi = lm * G + gp
+    vi = lm * N + vflat
 
-    def near_2d(a: np.ndarray, seg: np.ndarray, seg_len: np.ndarray, r: float) -> np.ndarray:
-        # distance from point a to the segment 0 -> seg, in the floor plane, <= r
+    def near_2d(
+        ax: np.ndarray, ay: np.ndarray, sx: np.ndarray, sy: np.ndarray, sl: np.ndarray, r: float
+    ) -> np.ndarray:
+        # distance from point a to the segment 0 -> s, in the floor plane, <= r
         with np.errstate(invalid="ignore", divide="ignore"):
-            proj = np.where(seg_len > 1e-9, np.einsum("ij,ij->i", a, seg) / seg_len, 0.0)
-        pc = np.clip(proj, 0.0, seg_len)
-        d2 = np.einsum("ij,ij->i", a, a) - 2.0 * pc * proj + pc * pc
-        return np.asarray(d2 <= r * r + 1e-12)
+            proj = np.where(sl > 1e-9, (ax * sx + ay * sy) / sl, 0.0)
+        pc = np.clip(proj, 0.0, sl)
+        return np.asarray(ax * ax + ay * ay - 2.0 * pc * proj + pc * pc <= r * r + 1e-12)
 
-    guide_near = near_2d(-off_m[k], vl[lm, vu], vl_h[lm, vu], gm.body_radius_m)
-    visitor_near = near_2d(off_m[k], gl[lm, gp], gl_h[lm, gp], vm.body_radius_m)
+    ox, oy = off_x[k], off_y[k]
+    guide_near = near_2d(-ox, -oy, vl_x[vi], vl_y[vi], vl_h[vi], gm.body_radius_m)
+    visitor_near = near_2d(ox, oy, gl_x[gi], gl_y[gi], gl_h[gi], vm.body_radius_m)
     clear = np.ones(len(s_idx), dtype=bool)
     check = np.flatnonzero(guide_near | visitor_near)
     if len(check):
         clear[check] = bodies_clear(
             guide_eye=p.eyes(guide_cells[gp[check]], gm.eye_height_m),
-            visitor_eye=p.eyes(vcell[s_idx[check]], vm.eye_height_m),
+            visitor_eye=p.eyes(vflat[check], vm.eye_height_m),
             landmark_center=lc[lm[check]],
             floor_z=p.floor_z,
             guide=gm,
@@ -364,20 +374,18 @@ def _fast_costs(
         )
 
     w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
-    vflat = vcell[s_idx]
-    d_g = p.d_guide_m.ravel()[guide_cells[gp]]
     base = eq1_base(
         w=w,
-        d_guide_m=d_g,
+        d_guide_m=p.d_guide_m.ravel()[guide_cells][gp],
         d_visitor_m=p.d_visitor_m.ravel()[vflat],
         d_destination_m=p.d_destination_m.reshape(len(p.d_destination_m), -1)[
             p.entry_destination[e_idx], vflat
         ],
         route_duration_s=p.entry_duration_s[e_idx],
         route_complexity=p.entry_complexity[e_idx],
-        visitor_score=p.visitor_score.reshape(len(lc), -1)[lm, vflat] * vm.acuity,
+        visitor_score=p.visitor_score.reshape(L, -1).ravel()[vi] * vm.acuity,
     )
-    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[lm, vu], gl_d[lm, gp])
+    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[vi], gl_d[gi])
     return clear, base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)
 
 

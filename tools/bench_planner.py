@@ -114,7 +114,7 @@ def table_request(
         destination=Point2(x=dest.position[0], y=dest.position[1]),
         landmarks=all_landmarks(scenario, dest.name),
         guide_model=GuideModel(max_range_m=radius_m),
-        params=PlannerParams(resolution_m=resolution_m, search=search, t_max_s=120.0),  # type: ignore[arg-type]
+        params=PlannerParams(resolution_m=resolution_m, search=search, t_max_s=120.0),
     )
 
 
@@ -137,11 +137,13 @@ def random_requests(
     scenario = planner.scenario
     nav = planner.grids(resolution_m).navgrid
     iy, ix = np.nonzero(nav.free)
+    X, Y = nav.centers()
+    cx, cy = X[iy, ix], Y[iy, ix]
     out: list[PlanRequest] = []
     while len(out) < n:
         k = int(rng.integers(len(iy)))
         gx, gy = nav.center_of(int(iy[k]), int(ix[k]))
-        near = np.hypot(*(np.array(nav.center_of(iy, ix)) - np.array([[gx], [gy]])))
+        near = np.hypot(cx - gx, cy - gy)
         cand = np.flatnonzero((near > 0.5) & (near < 3.0))
         if not len(cand):
             continue
@@ -220,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
             load_or_build_grids(scenario, cache_dir=Path(tmp) / "cache", workers=args.workers)
             precompute_s = time.perf_counter() - t0
             planner = Planner(scenario, cache_dir=args.cache_dir, workers=args.workers)
-            rows = []
+            rows: list[dict[str, Any]] = []
             settings = [(r, 0.8) for r in (20.0, 10.0, 5.0)] + [(20.0, 0.2)]
             for radius, res in settings:
                 for search in ("propagation", "exhaustive"):
@@ -262,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         pt = f"{r['paper_s']:.2f} s" if r["paper_s"] else "-"
         print(
             f"{r['radius_m']:>5.0f} m {r['resolution_m']:>4.1f} {r['search']:>12} "
-            f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms   {ps:>12} {pt:>10}"
+            f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms   "
+            f"{ps:>12} {pt:>10}"
         )
     c = comparison
     print(f"propagation vs exhaustive over {c['requests']} random requests at 0.8 m "
@@ -272,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"  {search:>19}: worse in {s['worse']}, no solution in "
             f"{s['no_solution_where_exhaustive_found_one']}; excess cost median "
-            f"{s['median_excess']:.1%}, max {s['max_excess']:.1%}; median states {s['median_states']:,.0f}"
+            f"{s['median_excess']:.1%}, max {s['max_excess']:.1%}; "
+            f"median states {s['median_states']:,.0f}"
         )
     print(f"  {'exhaustive':>19}: median states {c['exhaustive']['median_states']:,.0f}")
     return 0
