@@ -43,7 +43,7 @@ class Inbox(Generic[M]):
     """One subscription whose samples the tick thread pulls with :meth:`drain`."""
 
     def __init__(
-        self, session: zenoh.Session, key: str, model: type[M], *, ring: bool = True
+        self, *, session: zenoh.Session, key: str, model: type[M], ring: bool = True
     ) -> None:
         self.key = key
         self.model = model
@@ -113,11 +113,11 @@ class Bus:
     def open(self) -> None:
         """Declare the subscriptions (the house's ``setup`` step for the whole agent)."""
         s, k = self.session, self.keys
-        self._nav = Inbox(s, k.nav_state, NavState)
-        self._humans = Inbox(s, k.humans, HumanState)
-        self._gestures = Inbox(s, k.gesture_state, GestureState)
-        self._answers = Inbox(s, k.dialogue_answer, VisitorAnswer)
-        self.requests = Inbox(s, k.dialogue_request, GuidanceRequest, ring=False)
+        self._nav = Inbox(session=s, key=k.nav_state, model=NavState)
+        self._humans = Inbox(session=s, key=k.humans, model=HumanState)
+        self._gestures = Inbox(session=s, key=k.gesture_state, model=GestureState)
+        self._answers = Inbox(session=s, key=k.dialogue_answer, model=VisitorAnswer)
+        self.requests = Inbox(session=s, key=k.dialogue_request, model=GuidanceRequest, ring=False)
         self._inboxes = [self._nav, self._humans, self._gestures, self._answers, self.requests]  # type: ignore[list-item]
 
     def poll(self) -> None:

@@ -72,7 +72,7 @@ class Net:
                 pass
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Desk:
     root: Path
     scenario: Scenario
@@ -94,7 +94,7 @@ def shared_desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
     return _DESK
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FakePeers:
     """A scripted navigation, gesture and perception peer (one session, its own thread).
 

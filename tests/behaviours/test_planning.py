@@ -15,7 +15,7 @@ from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, Visit
 from tests.behaviours.support import Desk, FakePeers, Harness
 
 
-@dataclass
+@dataclass(kw_only=True)
 class GatedPlanner:
     """The real planner behind a gate the test opens, or raising ``error`` instead."""
 
@@ -83,7 +83,7 @@ def test_plan_for_the_office_guides_the_visitor_around_the_screen(
 def test_the_tree_keeps_ticking_while_the_planner_works(
     harness: Harness, peers: FakePeers, desk: Desk
 ) -> None:
-    planner = GatedPlanner(desk)
+    planner = GatedPlanner(desk=desk)
     _with_planner(harness, planner)
     harness.request("hall")
     _located(harness)
@@ -98,7 +98,7 @@ def test_the_tree_keeps_ticking_while_the_planner_works(
 def test_planner_exception_fails_the_step_with_the_reason(
     harness: Harness, peers: FakePeers, desk: Desk
 ) -> None:
-    planner = GatedPlanner(desk, error=RuntimeError("grid cache corrupt"))
+    planner = GatedPlanner(desk=desk, error=RuntimeError("grid cache corrupt"))
     planner.gate.set()
     _with_planner(harness, planner)
     harness.request("hall")
@@ -109,7 +109,7 @@ def test_planner_exception_fails_the_step_with_the_reason(
 
 
 def test_a_slow_planner_times_out(harness: Harness, peers: FakePeers, desk: Desk) -> None:
-    planner = GatedPlanner(desk)
+    planner = GatedPlanner(desk=desk)
     _with_planner(harness, planner)
     harness.request("hall")
     _located(harness)
@@ -119,7 +119,7 @@ def test_a_slow_planner_times_out(harness: Harness, peers: FakePeers, desk: Desk
 
 
 def test_preempted_plan_is_discarded(harness: Harness, peers: FakePeers, desk: Desk) -> None:
-    planner = GatedPlanner(desk)
+    planner = GatedPlanner(desk=desk)
     _with_planner(harness, planner)
     harness.request("hall")
     harness.set("plan", None)
@@ -136,7 +136,7 @@ def test_preempted_plan_is_discarded(harness: Harness, peers: FakePeers, desk: D
 def test_excluded_landmarks_are_left_out_of_the_request(
     harness: Harness, peers: FakePeers, desk: Desk
 ) -> None:
-    planner = GatedPlanner(desk)
+    planner = GatedPlanner(desk=desk)
     planner.gate.set()
     _with_planner(harness, planner)
     harness.request("office")

@@ -29,7 +29,7 @@ def desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
     return shared_desk(tmp_path_factory)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FlakyPlanner:
     """The real planner, raising on the calls listed in ``fail_calls`` (1-based)."""
 
@@ -313,7 +313,7 @@ def test_stopping_the_agent_mid_guiding_stops_the_robot_and_answers(
 def test_planner_exception_fails_the_task_not_the_agent(
     system: Callable[..., System], desk: Desk
 ) -> None:
-    planner = FlakyPlanner(desk, fail_calls={1})
+    planner = FlakyPlanner(desk=desk, fail_calls={1})
     s = system(planner=planner)
     d = s.serve(["hall", "hall"])
     failed, served = d.results

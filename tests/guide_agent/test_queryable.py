@@ -23,7 +23,7 @@ def desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
     return shared_desk(tmp_path_factory)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Served:
     agent: GuideAgent
     client: zenoh.Session
