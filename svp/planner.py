@@ -246,6 +246,10 @@ def _exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[fl
     the visitor's path lengths instead of running Dijkstra again)."""
     cell = nav.cell_of(x, y)
     if cell is not None and nav.free[cell]:
+        if not math.isfinite(float(d_visitor[cell])):
+            raise RequestError(
+                f"destination ({x:.2f}, {y:.2f}) cannot be reached from the visitor's position"
+            )
         return (float(x), float(y))
     X, Y = nav.centers()
     d2 = np.where(np.isfinite(d_visitor), (X - x) ** 2 + (Y - y) ** 2, np.inf)

@@ -229,13 +229,13 @@ def test_searches_agree_here_and_report_themselves(wall_planner: Planner) -> Non
     base = wall_planner.request_for(
         "shop_b", guide_xy=(3.0, 2.0), visitor_xy=(3.5, 2.6), guide_model=GuideModel(max_range_m=10)
     )
-    costs = {}
+    costs: dict[str, float] = {}
     for search in ("exhaustive", "propagation", "propagation_restart"):
         req = base.model_copy(update={"params": PlannerParams(search=search)})
         result = wall_planner.plan(req)
         _ok(result)
         assert result.search == search
-        assert result.states_explored > 0
+        assert result.states_explored > 0 and result.cost is not None
         costs[search] = result.cost
     assert costs["propagation"] == pytest.approx(costs["exhaustive"])
     assert costs["propagation_restart"] >= costs["exhaustive"] - 1e-9
@@ -338,7 +338,7 @@ def test_every_ok_plan_meets_every_constraint(
     gx, vx = gx + 6.1 * g_east, vx + 6.1 * v_east
     guide_m = GuideModel(max_range_m=max_range_m)
     visitor_m = VisitorModel(eye_height_m=eye_height_m, acuity=acuity)
-    params = PlannerParams(search=search)  # type: ignore[arg-type]
+    params = PlannerParams(search=search)
     req = wall_planner.request_for(
         "shop_b",
         guide_xy=(gx, gy),
@@ -397,3 +397,19 @@ def test_every_ok_plan_meets_every_constraint(
         )
         assert int(up[0]) == -2 and int(down[0]) == -1
     assert result.landmark in result.visible_landmarks
+
+
+def test_a_destination_the_visitor_cannot_reach_is_refused() -> None:
+    from svp.navgrid import NavGrid
+    from svp.planner import _exit_point
+
+    free = np.zeros((10, 20), dtype=bool)
+    free[1:9, 1:9] = True  # the visitor's room
+    free[1:9, 11:19] = True  # a closed room
+    nav = NavGrid(origin_xy=(0.0, 0.0), resolution_m=0.5, free=free, floor_z=0.0)
+    d_visitor = nav.distances_from(2.0, 2.0)
+    with pytest.raises(RequestError, match=r"destination \(7.50, 2.00\) cannot be reached"):
+        _exit_point(nav, 7.5, 2.0, d_visitor)
+    # off the map: where the visitor leaves it, the reachable free cell nearest the destination
+    assert _exit_point(nav, 30.0, 2.0, d_visitor) == pytest.approx((4.0, 2.0))
+    assert _exit_point(nav, 3.0, 3.0, d_visitor) == (3.0, 3.0)
