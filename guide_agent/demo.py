@@ -29,8 +29,9 @@ from typing import Any, TextIO
 
 import numpy as np
 import zenoh
+from pydantic import ValidationError
 
-from guide_agent.dialogue import format_utterance, wait_for_token
+from guide_agent.dialogue import check_answers, format_utterance, wait_for_token
 from guide_agent.keys import AGENT, SIM, Keys
 from guide_agent.messages import (
     GestureState,
@@ -47,6 +48,7 @@ from guide_agent.messages import (
 )
 from guide_agent.sim import (
     LEAF_LISTEN,
+    FollowPolicy,
     WorldConfig,
     load_scenario_or_fail,
     visitor_model,
@@ -54,7 +56,7 @@ from guide_agent.sim import (
 )
 from guide_agent.transport import ZenohOptions, open_session
 from svp.errors import SvpError
-from svp.models import VisitorModel
+from svp.models import Point2, VisitorModel
 from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -297,12 +299,14 @@ class Demo:
                 visitor_preset=a.visitor_preset,
                 visitor_start=None
                 if a.visitor_start is None
-                else {"x": a.visitor_start[0], "y": a.visitor_start[1]},
-                follow=a.follow,
+                else Point2(x=a.visitor_start[0], y=a.visitor_start[1]),
+                follow=FollowPolicy.parse(a.follow),
                 time_scale=a.time_scale,
             )
-        except ValueError as exc:
-            raise ValueError(str(exc).splitlines()[-1].strip()) from None
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            loc = ".".join(str(p) for p in first["loc"])
+            raise ValueError(f"--{loc.replace('_', '-')}: {first['msg']}") from None
         eye, speed = visitor_model(scenario, world)
         known = [d.name for d in scenario.spec.destinations]
         for d in a.destination:
@@ -519,7 +523,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="ANSWER",
-        choices=["seen", "not_seen", "yes", "no"],
         help="scripted answers, in order (default: seen, yes)",
     )
     parser.add_argument(
@@ -551,5 +554,6 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--timeout-s must be > 0")
     if not 0.0 < args.time_scale <= 1000.0:
         raise ValueError("--time-scale must be in (0, 1000]")
+    check_answers(args.answer)
     demo = Demo(args=args, out=sys.stdout)
     return demo.run()

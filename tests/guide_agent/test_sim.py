@@ -330,24 +330,34 @@ def test_follow_policy_parses_and_refuses_nonsense() -> None:
             FollowPolicy.parse(bad)
 
 
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["sim", "no_such_scenario"], "unknown scenario"),
-        (["sim", "{hall}", "--follow", "sometimes"], "--follow"),
-        (["sim", "{hall}", "--visitor-preset", "giant"], "unknown visitor preset"),
-        (["sim", "{hall}", "--time-scale", "-3"], "time-scale"),
-    ],
-)
-def test_bad_command_line_exits_2_with_one_line(hall: Hall, argv: list[str], message: str) -> None:
-    argv = [a.replace("{hall}", str(hall.root)) for a in argv]
+def test_unknown_scenario_exits_2_with_one_line() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "guide_agent", *argv, "--listen", "tcp/127.0.0.1:0"],
+        [sys.executable, "-m", "guide_agent", "sim", "no_such_scenario"],
         capture_output=True,
         text=True,
         timeout=60,
     )
     assert proc.returncode == 2, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if "error" in line]
-    assert len(lines) == 1 and message in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "unknown scenario 'no_such_scenario'" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--follow", "sometimes"], "--follow"),
+        (["--visitor-preset", "giant"], "unknown visitor preset"),
+        (["--time-scale", "-3"], "--time-scale"),
+        (["--visitor-start", "40", "0"], "off the navigation grid"),
+    ],
+)
+def test_bad_command_line_exits_2_with_one_line(
+    hall: Hall, argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from guide_agent.cli import main
+
+    assert main(["sim", str(hall.root), *argv, "--listen", "tcp/127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert len(lines) == 1 and message in lines[0], err
+    assert lines[0].startswith("guide-agent sim: error:")
