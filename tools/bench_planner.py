@@ -208,6 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="processes for the grids")
     parser.add_argument("--cache-dir", type=Path, default=None, help="grid cache (default: svp's)")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--precompute-resolution-m",
+        type=float,
+        default=0.4,
+        help="resolution at which the grids' precompute is timed (from scratch)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -219,7 +225,12 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 scenario = load_scenario(args.scenario)
             t0 = time.perf_counter()
-            load_or_build_grids(scenario, cache_dir=Path(tmp) / "cache", workers=args.workers)
+            load_or_build_grids(
+                scenario,
+                resolution_m=args.precompute_resolution_m,
+                cache_dir=Path(tmp) / "cache",
+                workers=args.workers,
+            )
             precompute_s = time.perf_counter() - t0
             planner = Planner(scenario, cache_dir=args.cache_dir, workers=args.workers)
             rows: list[dict[str, Any]] = []
@@ -241,20 +252,30 @@ def main(argv: list[str] | None = None) -> int:
                             "paper_s": paper[1] if paper else None,
                         }
                     )
-            comparison = compare_searches(
-                planner, random_requests(planner, resolution_m=0.8, n=args.requests, seed=args.seed)
-            )
+            comparisons = {
+                res: compare_searches(
+                    planner,
+                    random_requests(planner, resolution_m=res, n=args.requests, seed=args.seed),
+                )
+                for res in (0.8, 0.4)
+            }
     except (SvpError, ValueError) as exc:
         print(f"bench_planner: {exc}", file=sys.stderr)
         return 2
 
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "rows": rows, "precompute_s": precompute_s,
-                          "comparison_0.8m": comparison}))  # fmt: skip
+        summary = {
+            "scenario": scenario.name,
+            "rows": rows,
+            "precompute_s": precompute_s,
+            "precompute_resolution_m": args.precompute_resolution_m,
+            "comparison": {f"{r:g}": c for r, c in comparisons.items()},
+        }
+        print(json.dumps(summary))
         return 0
     print(f"SVP planner benchmark, scenario {scenario.name} ({len(scenario.landmarks)} landmarks)")
     print(
-        f"grid precompute at {scenario.spec.grid.resolution_m:g} m, "
+        f"grid precompute at {args.precompute_resolution_m:g} m, "
         f"{len(scenario.spec.grid.eye_heights_m)} eye heights: {precompute_s:.1f} s"
     )
     print(f"{'radius':>7} {'res':>5} {'search':>12} {'status':>11} {'states':>8} {'median':>10}"
@@ -267,18 +288,18 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms   "
             f"{ps:>12} {pt:>10}"
         )
-    c = comparison
-    print(f"propagation vs exhaustive over {c['requests']} random requests at 0.8 m "
-          f"({c['solvable']} solvable):")  # fmt: skip
-    for search in ("propagation", "propagation_restart"):
-        s = c[search]
-        print(
-            f"  {search:>19}: worse in {s['worse']}, no solution in "
-            f"{s['no_solution_where_exhaustive_found_one']}; excess cost median "
-            f"{s['median_excess']:.1%}, max {s['max_excess']:.1%}; "
-            f"median states {s['median_states']:,.0f}"
-        )
-    print(f"  {'exhaustive':>19}: median states {c['exhaustive']['median_states']:,.0f}")
+    for res, c in comparisons.items():
+        print(f"propagation vs exhaustive over {c['requests']} random requests at {res:g} m "
+              f"({c['solvable']} solvable):")  # fmt: skip
+        for search in ("propagation", "propagation_restart"):
+            s = c[search]
+            print(
+                f"  {search:>19}: worse in {s['worse']}, no solution in "
+                f"{s['no_solution_where_exhaustive_found_one']}; excess cost median "
+                f"{s['median_excess']:.1%}, max {s['max_excess']:.1%}; "
+                f"median states {s['median_states']:,.0f}"
+            )
+        print(f"  {'exhaustive':>19}: median states {c['exhaustive']['median_states']:,.0f}")
     return 0
 
 
