@@ -435,8 +435,13 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
     """The paper's search (§V-D): propagate from the state nearest X0 in waves.
 
     A closed state opens its neighbours unless it is blocked (a wall, an unreachable cell) or
-    breaks a constraint that only grows outward (range, time with the quickest route). With
-    ``restart_on_improvement`` (the authors' variant) the open set restarts from each new best.
+    breaks a constraint that only grows outward (range, time with the quickest route). Costs
+    were computed once by :func:`evaluate`, so this is a traversal over state indices, one
+    vectorised wave of neighbours at a time; states_explored counts the states closed.
+
+    With ``restart_on_improvement`` (the authors' variant) the open set restarts from each new
+    best state, at wave granularity: when a wave holds a new best, the rest of that wave goes
+    back to the unopened states and the next wave grows from the best alone.
     """
     name: SearchName = "propagation_restart" if restart_on_improvement else "propagation"
     p = ev.problem
