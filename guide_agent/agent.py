@@ -247,11 +247,11 @@ class GuideAgent:
             except Exception:
                 log.exception("stopping the tree after a failed tick")
             if self._in_service is not None and not self._reported:
+                reason = f"internal error: {type(exc).__name__}: {exc}".splitlines()[0][:500]
+                self._apologize(self._in_service, reason)
                 self._publish_result(
                     TaskResult(
-                        request_id=self._in_service.request_id,
-                        outcome="failed",
-                        reason=f"internal error: {type(exc).__name__}: {exc}".splitlines()[0],
+                        request_id=self._in_service.request_id, outcome="failed", reason=reason
                     )
                 )
             self._in_service = None
@@ -275,14 +275,17 @@ class GuideAgent:
             self.queue.push(request)
             log.info("queued %s (%d waiting)", request.request_id, len(self.queue))
 
-    def _reject(self, request: GuidanceRequest, reason: str) -> None:
-        log.info("rejected %s: %s", request.request_id, reason)
+    def _apologize(self, request: GuidanceRequest, reason: str) -> None:
         self.bus.put(
             self.keys.dialogue_say,
             Utterance(
                 request_id=request.request_id, act="apologize", text=f"Sorry: {reason}."[:2000]
             ),
         )
+
+    def _reject(self, request: GuidanceRequest, reason: str) -> None:
+        log.info("rejected %s: %s", request.request_id, reason)
+        self._apologize(request, reason)
         self._publish_result(
             TaskResult(request_id=request.request_id, outcome="rejected", reason=reason)
         )

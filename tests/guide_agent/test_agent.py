@@ -35,7 +35,9 @@ class FlakyPlanner:
 
     desk: Desk
     fail_calls: set[int] = field(default_factory=set)
+    buggy_request_calls: set[int] = field(default_factory=set)
     calls: int = 0
+    request_calls: int = 0
 
     def plan(self, request: PlanRequest) -> PlanResult:
         self.calls += 1
@@ -44,6 +46,9 @@ class FlakyPlanner:
         return self.desk.planner.plan(request)
 
     def request_for(self, destination: str, **kwargs: Any) -> PlanRequest:
+        self.request_calls += 1
+        if self.request_calls in self.buggy_request_calls:
+            raise KeyError("a bug, not bad input")
         return self.desk.planner.request_for(destination, **kwargs)
 
 
@@ -392,3 +397,32 @@ def test_visitor_stopping_mid_way_cancels_the_robots_motion_and_replans(
     assert result.outcome == "failed" and result.reason is not None
     assert "stopped following" in result.reason and "gave up after 1 re-plan(s)" in result.reason
     assert near(s.robot_xy(), BASE_XY)
+
+
+def test_not_seen_then_seen_after_pointing_again(system: Callable[..., System]) -> None:
+    s = system()
+    d = s.serve(["office"], answers=["not_seen", "seen"])
+    (result,) = d.results
+    assert result.outcome == "succeeded" and result.landmark == "office_sign"
+    assert [u.landmark for u in d.transcript if u.act == "point"] == ["office_sign"] * 2
+
+
+def test_visitor_declining_to_follow_ends_the_task_with_the_reason(
+    system: Callable[..., System],
+) -> None:
+    s = system()
+    d = s.serve(["office"], answers=["no"])
+    (result,) = d.results
+    assert (result.outcome, result.reason) == ("failed", "the visitor declined to follow")
+    assert acts(d)[-1] == "apologize"
+
+
+def test_a_bug_in_a_tick_fails_that_task_only(system: Callable[..., System], desk: Desk) -> None:
+    s = system(planner=FlakyPlanner(desk=desk, buggy_request_calls={1}))
+    d = s.serve(["hall", "hall"])
+    failed, served = d.results
+    assert failed.outcome == "failed"
+    assert failed.reason is not None and failed.reason.startswith("internal error: KeyError")
+    assert [u.act for u in d.transcript if u.request_id == failed.request_id][-1] == "apologize"
+    assert served.outcome == "succeeded"
+    assert len(s.recorder.on("task/result")) == 2
