@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import queue
+import signal
 import sys
 import threading
 import time
@@ -415,6 +416,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser, default_listen=LEAF_LISTEN)
 
 
+def _raise_keyboard_interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     """``guide-agent dialogue``: exit 0 when every request succeeded, 1 otherwise."""
     from guide_agent.sim import StopSignal, connect_options
@@ -429,7 +434,12 @@ def run(args: argparse.Namespace) -> int:
     session = open_session(connect_options(args))
     try:
         if args.interactive:
-            return run_interactive(session=session, keys=keys, visitor_id=args.visitor_id)
+            # SIGTERM ends the keyboard loop as Ctrl-C does, so the session still gets closed
+            previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+            try:
+                return run_interactive(session=session, keys=keys, visitor_id=args.visitor_id)
+            finally:
+                signal.signal(signal.SIGTERM, previous)
         dialogue = ScriptedDialogue(
             session=session,
             keys=keys,

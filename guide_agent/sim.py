@@ -578,7 +578,9 @@ class World:
         except SvpError:
             return
         try:
-            target = np.array(self.navgrid.center_of(*self.navgrid.nearest_free(*position)))
+            # a destination off the map: walk to where the visitor leaves the grid (§V-A)
+            here = (float(self.visitor.xy[0]), float(self.visitor.xy[1]))
+            target = np.array(self.navgrid.exit_point(*position, from_xy=here))
             waypoints = route_between(self.navgrid, self.visitor.xy, target)
         except (SvpError, ValueError) as exc:
             log.info("visitor stays: no way to %s: %s", self._destination, exc)

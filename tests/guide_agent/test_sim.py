@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+import signal
 import subprocess
 import sys
 import threading
@@ -328,6 +329,52 @@ def test_follow_policy_parses_and_refuses_nonsense() -> None:
     for bad in ("sometimes", "stop-after:", "stop-after:-1", "stop-after:nan"):
         with pytest.raises(ValueError, match="--follow"):
             FollowPolicy.parse(bad)
+
+
+def test_sim_command_serves_and_stops_cleanly_on_sigterm(
+    zenoh_net: ZenohNet, keys: Keys, hall: Hall, recorder: Recorder
+) -> None:
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "guide_agent",
+            "sim",
+            str(hall.root),
+            "--robot",
+            keys.robot,
+            "--connect",
+            zenoh_net.endpoint,
+            "--time-scale",
+            "20",
+            "--visitor-preset",
+            "child",
+            "--visitor-start",
+            "-1.0",
+            "2.0",
+            "--rate-hz",
+            "20",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert wait_for_token(zenoh_net.hub, keys.alive(SIM), timeout_s=30.0)
+        sender = Sender(zenoh_net.session(), keys)
+        sender.put(keys.nav_goal, NavGoal(goal_id="cli", x=1.4, y=2.6))
+        assert recorder.wait_for(
+            lambda _: any(s["status"] == "succeeded" for s in nav_states(recorder, "cli"))
+        )
+        human = recorder.on("perception/human/visitor")[-1]
+        assert (human["x"], human["y"], human["eye_height_m"]) == pytest.approx((-1.0, 2.0, 1.1))
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0, proc.stderr.read() if proc.stderr else ""
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert not wait_for_token(zenoh_net.hub, keys.alive(SIM), timeout_s=0.5), "token withdrawn"
 
 
 def test_unknown_scenario_exits_2_with_one_line() -> None:
