@@ -35,6 +35,8 @@ M = TypeVar("M", bound=BaseModel)
 
 #: Capacity of the ring buffers of latest-value keys (10 Hz streams polled at >= 10 Hz).
 RING_CAPACITY = 64
+#: Visitors remembered at once (the least recently perceived are forgotten first).
+MAX_HUMANS = 64
 #: Capacity of the FIFO of guidance requests; a burst beyond it waits in Zenoh's own buffers.
 REQUEST_FIFO_CAPACITY = 1024
 
@@ -130,6 +132,10 @@ class Bus:
             self.nav_state, self.nav_state_at = nav, now
         for human in self._humans.drain():
             self.humans[human.visitor_id] = (human, now)
+        if len(self.humans) > MAX_HUMANS:  # a public place sees many visitors over days
+            by_age = sorted(self.humans, key=lambda vid: self.humans[vid][1])
+            for vid in by_age[: len(self.humans) - MAX_HUMANS]:
+                del self.humans[vid]
         for gesture in self._gestures.drain():
             self.gestures[gesture.gesture_id] = gesture
         if len(self.gestures) > 256:  # old gestures are never asked about again

@@ -144,7 +144,8 @@ class GuideAgent:
         #: wall seconds between consecutive tick starts and tick durations (for benchmarks)
         self.tick_periods_s: deque[float] = deque(maxlen=100_000)
         self.tick_durations_s: deque[float] = deque(maxlen=100_000)
-        self.results: list[TaskResult] = []
+        #: the latest results published (bounded: the agent runs for days)
+        self.results: deque[TaskResult] = deque(maxlen=1000)
 
     # --- lifecycle --------------------------------------------------------------------------
 
@@ -179,6 +180,7 @@ class GuideAgent:
         except Exception:
             log.exception("stopping the tree")
         if self._in_service is not None and not self._reported:
+            self._apologize(self._in_service, "the agent stopped")
             self._publish_result(
                 TaskResult(
                     request_id=self._in_service.request_id,
@@ -186,7 +188,8 @@ class GuideAgent:
                     reason="the agent stopped",
                 )
             )
-        for request in self.queue.drain():
+        assert self.bus.requests is not None
+        for request in [*self.queue.drain(), *self.bus.requests.drain()]:
             self._reject(request, "the agent stopped")
         if self._queryable is not None:
             self._queryable.undeclare()
