@@ -108,7 +108,8 @@ class Timeline:
         if key == "dialogue/request":
             r = GuidanceRequest.model_validate_json(payload)
             self.requests[r.request_id] = r
-            return [f"visitor {r.visitor_id} asks the way to {r.destination} [{r.request_id}]"]
+            who = "" if r.visitor_id == "visitor" else f" {r.visitor_id}"
+            return [f"visitor{who} asks the way to {r.destination} [{r.request_id}]"]
         if key == "dialogue/say":
             return [format_utterance(Utterance.model_validate_json(payload))]
         if key == "dialogue/answer":
@@ -389,6 +390,7 @@ class Demo:
                     self.say(f"{component} did not come up within {STARTUP_TIMEOUT_S:g} s")
                     self.tail_logs()
                     return 1
+            self._drain(timeline)  # what they said while coming up, in order
             self.say(f"{timeline.stamp()}  agent and sim are up; logs in {self.log_dir}")
             dialogue = ["dialogue", *common, "--timeout-s", f"{a.timeout_s:g}"]
             for d in destinations:
@@ -428,6 +430,15 @@ class Demo:
             else:
                 self.say(f"logs kept in {self.log_dir}")
             return 0 if ok else 1
+
+    def _drain(self, timeline: Timeline) -> None:
+        while True:
+            try:
+                key, payload, t = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            for line in timeline.feed(key, payload, now=t):
+                self.say(line)
 
     def _maybe_query_plan(
         self,
