@@ -33,6 +33,7 @@ import trimesh
 from tqdm import tqdm
 
 from svp.errors import SvpError
+from svp.models import VISIBILITY_UNIT_SR
 from svp.navgrid import NavGrid
 from svp.scenario import Scenario
 from svp.visibility import BACKENDS, VisibilityGrid
@@ -50,10 +51,18 @@ EGL_PACKAGES: tuple[str, ...] = (
 )
 EGL_HINT = "render backend needs EGL: apt-get install " + " ".join(EGL_PACKAGES)
 
-#: Pixels along each edge of a cube-map face: the paper's 256 px per 90° (tools/bench_render.py).
-DEFAULT_FACE_PX = 256
+#: Pixels along each edge of a cube-map face. With the magnified tiles below, 128 px faces
+#: measured the mall better than plain 256 px ones (the paper's) at 1.5 times their cost:
+#: median error 0.7 % against 1.4 %, 95th percentile 3.8 % against 7.2 % (tools/bench_render.py).
+DEFAULT_FACE_PX = 128
 #: Near clipping plane. Cell centres stand in free space, far closer to nothing than this.
 ZNEAR_M = 0.01
+#: A landmark covering fewer pixels of a face is measured again on a magnified tile of it.
+REFINE_BELOW_PX = 1024
+#: ... unless it shows less than this on the face (sr): a score of 0.05, the default min_score.
+REFINE_ABOVE_SR = 0.05 * VISIBILITY_UNIT_SR
+#: Largest magnification of such a tile (a 128 px face then has 2048 px across).
+MAX_ZOOM = 16
 #: Below this many viewpoints, worker processes cost more to start than they save.
 MIN_VIEWPOINTS_PER_WORKER = 400
 
@@ -155,9 +164,7 @@ def face_solid_angles_sr(face_px: int) -> np.ndarray:
     the six faces sum to 4π.
     """
     edges = np.linspace(-1.0, 1.0, face_px + 1)
-    x, y = np.meshgrid(edges, edges, indexing="xy")
-    F = np.arctan2(x * y, np.sqrt(1.0 + x * x + y * y))
-    return np.asarray(F[1:, 1:] - F[1:, :-1] - F[:-1, 1:] + F[:-1, :-1])
+    return pixel_solid_angles_sr(edges, edges)
 
 
 def camera_pose(eye: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -192,6 +199,25 @@ def bounding_spheres(
         centers[i] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         radii[i] = float(np.linalg.norm(pts - centers[i], axis=1).max())
     return centers, radii
+
+
+def landmark_box_corners(
+    vertices: np.ndarray, faces: np.ndarray, face_landmark: np.ndarray, n_landmarks: int
+) -> np.ndarray:
+    """float[L, 8, 3]: the corners of each landmark's axis-aligned bounding box."""
+    out = np.zeros((n_landmarks, 8, 3))
+    for i in range(n_landmarks):
+        pts = vertices[np.unique(faces[face_landmark == i])]
+        if len(pts):
+            out[i] = trimesh.bounds.corners(np.array([pts.min(axis=0), pts.max(axis=0)]))
+    return out
+
+
+def pixel_solid_angles_sr(x_edges: np.ndarray, y_edges: np.ndarray) -> np.ndarray:
+    """Exact solid angle float64[ny, nx] of the pixels between the given edges on z = 1."""
+    x, y = np.meshgrid(np.asarray(x_edges, float), np.asarray(y_edges, float), indexing="xy")
+    F = np.arctan2(x * y, np.sqrt(1.0 + x * x + y * y))
+    return np.abs(F[1:, 1:] - F[1:, :-1] - F[:-1, 1:] + F[:-1, :-1])
 
 
 @dataclass(frozen=True)
@@ -241,6 +267,9 @@ class SegmentationRenderer:
         self.centers, self.radii = bounding_spheres(
             arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
         )
+        self.box_corners = landmark_box_corners(
+            arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
+        )
         extent = float(np.ptp(arrays.vertices, axis=0).max()) if len(arrays.vertices) else 1.0
         self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._seg_map: dict[Any, tuple[int, int, int]] = {}
@@ -250,13 +279,13 @@ class SegmentationRenderer:
             idx = i + 1
             colour = (idx & 255, (idx >> 8) & 255, (idx >> 16) & 255)
             self._add_node(arrays.vertices, arrays.faces[arrays.face_landmark == i], colour)
-        camera = pyrender.PerspectiveCamera(
-            yfov=yfov_rad,
-            aspectRatio=width_px / height_px,
-            znear=znear_m,
-            zfar=max(10.0, 4.0 * extent),
+        focal_px = (height_px / 2.0) / math.tan(yfov_rad / 2.0)
+        #: (fx, fy, cx, cy) of the whole view; a tile of it is rendered with other ones
+        self.intrinsics = (focal_px, focal_px, width_px / 2.0, height_px / 2.0)
+        self._camera = pyrender.IntrinsicsCamera(
+            *self.intrinsics, znear=znear_m, zfar=max(10.0, 4.0 * extent)
         )
-        self._camera_node = self._scene.add(camera, pose=np.eye(4))
+        self._camera_node = self._scene.add(self._camera, pose=np.eye(4))
         self._flags = pyrender.RenderFlags.SEG | pyrender.RenderFlags.SKIP_CULL_FACES
         self.views_rendered = 0
 
@@ -274,8 +303,16 @@ class SegmentationRenderer:
         node = self._scene.add(self._pyrender.Mesh(primitives=[prim]))
         self._seg_map[node] = colour
 
-    def render_ids(self, pose: np.ndarray) -> np.ndarray:
-        """Landmark index + 1 under each pixel (0: occluder or nothing), int[height, width]."""
+    def render_ids(
+        self, pose: np.ndarray, *, intrinsics: tuple[float, float, float, float] | None = None
+    ) -> np.ndarray:
+        """Landmark index + 1 under each pixel (0: occluder or nothing), int[height, width].
+
+        ``intrinsics`` (fx, fy, cx, cy in pixels) replaces the view's own, e.g. to render a
+        magnified tile of it.
+        """
+        fx, fy, cx, cy = intrinsics if intrinsics is not None else self.intrinsics
+        self._camera.fx, self._camera.fy, self._camera.cx, self._camera.cy = fx, fy, cx, cy
         self._scene.set_pose(self._camera_node, pose)
         colour = render_scene(
             self._scene,
@@ -292,10 +329,24 @@ class SegmentationRenderer:
 
 
 class CubeMapRenderer(SegmentationRenderer):
-    """Each landmark's solid angle from a viewpoint, from 90° segmentation views (a cube map)."""
+    """Each landmark's solid angle from a viewpoint, from 90° segmentation views (a cube map).
+
+    A landmark that covers fewer than ``refine_below_px`` pixels of a face, but at least
+    ``refine_above_sr`` of it, is measured again on a magnified tile of that face (up to
+    ``max_zoom`` times finer, still exact pixel solid angles): a small or distant sign near the
+    visibility threshold is then counted over hundreds of pixels instead of a few dozen, and
+    slivers too small to matter cost nothing more.
+    """
 
     def __init__(
-        self, *, arrays: SceneArrays, face_px: int = DEFAULT_FACE_PX, znear_m: float = ZNEAR_M
+        self,
+        *,
+        arrays: SceneArrays,
+        face_px: int = DEFAULT_FACE_PX,
+        znear_m: float = ZNEAR_M,
+        refine_below_px: int = REFINE_BELOW_PX,
+        refine_above_sr: float = REFINE_ABOVE_SR,
+        max_zoom: int = MAX_ZOOM,
     ) -> None:
         super().__init__(
             arrays=arrays,
@@ -306,6 +357,10 @@ class CubeMapRenderer(SegmentationRenderer):
         )
         self.face_px = face_px
         self.pixel_sr = face_solid_angles_sr(face_px).ravel()
+        self.refine_below_px = refine_below_px
+        self.refine_above_sr = refine_above_sr
+        self.max_zoom = max_zoom
+        self.tiles_rendered = 0
 
     def solid_angles_sr(
         self, eye: Sequence[float] | np.ndarray, *, measure: np.ndarray | None = None
@@ -319,7 +374,8 @@ class CubeMapRenderer(SegmentationRenderer):
         mask = self.radii > 0
         if measure is not None:
             mask = mask & np.asarray(measure, dtype=bool)
-        total = np.zeros(self.n_landmarks + 1)
+        n = self.n_landmarks + 1
+        total = np.zeros(n)
         if not mask.any():
             return total[1:]
         offset = self.centers[mask] - eye
@@ -335,30 +391,61 @@ class CubeMapRenderer(SegmentationRenderer):
         touched = angle_to_axis <= FACE_HALF_DIAGONAL_RAD + half[:, None]
         for k in np.flatnonzero(touched.any(axis=0)):
             forward, up = CUBE_FACES[k]
-            ids = self.render_ids(camera_pose(eye, np.array(forward), np.array(up)))
-            total += np.bincount(ids.ravel(), weights=self.pixel_sr, minlength=self.n_landmarks + 1)
+            pose = camera_pose(eye, np.array(forward), np.array(up))
+            ids = self.render_ids(pose).ravel()
+            face_sr = np.bincount(ids, weights=self.pixel_sr, minlength=n)
+            if self.refine_below_px > 0 and self.max_zoom > 1:
+                counts = np.bincount(ids, minlength=n)[1:]
+                small = (
+                    (counts > 0)
+                    & (counts < self.refine_below_px)
+                    & (face_sr[1:] >= self.refine_above_sr)
+                    & mask
+                )
+                for li in np.flatnonzero(small):
+                    refined = self._tile_solid_angle_sr(eye, pose, int(li))
+                    if refined is not None:
+                        face_sr[li + 1] = refined
+            total += face_sr
         out = total[1:]
         out[~mask] = 0.0
         return out
 
+    def _tile_solid_angle_sr(self, eye: np.ndarray, pose: np.ndarray, li: int) -> float | None:
+        """The landmark's solid angle on one face, measured on a magnified tile around it.
+
+        The tile is a block of face_px x face_px pixels of the face's grid made ``zoom``
+        times finer, placed over the landmark's bounding box as projected on the face; None
+        when no magnification fits (the box is too big, or crosses the eye's plane).
+        """
+        right, true_up, forward = pose[:3, 0], pose[:3, 1], -pose[:3, 2]
+        d = self.box_corners[li] - eye
+        z = d @ forward
+        if (z <= 1e-6).any():
+            return None
+        x = np.clip((d @ right) / z, -1.0, 1.0)
+        y = np.clip((d @ true_up) / z, -1.0, 1.0)
+        span = float(max(x.max() - x.min(), y.max() - y.min()))
+        T = self.face_px
+        zoom = 1
+        while zoom * 2 <= self.max_zoom and span * zoom * 2 * T / 2.0 + 2 <= T:
+            zoom *= 2
+        if zoom == 1:
+            return None
+        P = T * zoom  # pixels across the whole face at this magnification
+        s = 2.0 / P
+        i0 = int(np.clip(math.floor((x.min() + 1.0) / s) - 1, 0, P - T))
+        j0 = int(np.clip(math.floor((1.0 - y.max()) / s) - 1, 0, P - T))
+        ids = self.render_ids(pose, intrinsics=(P / 2.0, P / 2.0, P / 2.0 - i0, P / 2.0 - j0))
+        self.tiles_rendered += 1
+        x_edges = -1.0 + (i0 + np.arange(T + 1)) * s
+        y_edges = 1.0 - (j0 + np.arange(T + 1)) * s
+        weights = pixel_solid_angles_sr(x_edges, y_edges)
+        return float(weights[ids == li + 1].sum())
+
 
 # ---------------------------------------------------------------------------------------------
 # The backend: a VisibilityGrid over a NavGrid, same signature as the ray backend.
-
-
-def cell_centers(navgrid: Any) -> np.ndarray:
-    """Centres of the navgrid's cells as float[ny, nx, 2] (``NavGrid.centers()`` gives X, Y)."""
-    X, Y = navgrid.centers()
-    return np.stack([np.asarray(X, dtype=float), np.asarray(Y, dtype=float)], axis=-1)
-
-
-def floor_heights(navgrid: Any, scenario: Any) -> np.ndarray:
-    """Floor height under each cell, float[ny, nx] (the navgrid's if it has one)."""
-    ny, nx = np.asarray(navgrid.free).shape
-    floor = getattr(navgrid, "floor_z", None)
-    if floor is None:
-        floor = scenario.floor_z
-    return np.broadcast_to(np.asarray(floor, dtype=float), (ny, nx))
 
 
 _worker_renderer: CubeMapRenderer | None = None

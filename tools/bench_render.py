@@ -13,6 +13,7 @@ SCENARIO is a built-in name or a folder (default: mall).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import sys
@@ -30,6 +31,7 @@ from svp.models import VISIBILITY_UNIT_SR  # noqa: E402
 from svp.navgrid import NavGrid, build_navgrid  # noqa: E402
 from svp.raycast import SceneRaycaster  # noqa: E402
 from svp.render import (  # noqa: E402
+    REFINE_BELOW_PX,
     CubeMapRenderer,
     RenderUnavailableError,
     SceneArrays,
@@ -75,14 +77,14 @@ def ray_backend(
 
 
 def render_backend(
-    scenario: Scenario, eyes: np.ndarray, measure: np.ndarray, face_px: int
+    scenario: Scenario, eyes: np.ndarray, measure: np.ndarray, face_px: int, refine_below_px: int
 ) -> tuple[np.ndarray, float, float]:
     arrays = SceneArrays.from_mesh(
         mesh=scenario.mesh,
         face_landmark=scenario.face_landmark,
         n_landmarks=len(scenario.landmarks),
     )
-    renderer = CubeMapRenderer(arrays=arrays, face_px=face_px)
+    renderer = CubeMapRenderer(arrays=arrays, face_px=face_px, refine_below_px=refine_below_px)
     renderer.solid_angles_sr(eyes[0])  # compile the shaders outside the timing
     renderer.views_rendered = 0
     out = np.zeros(measure.shape)
@@ -115,6 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--viewpoints", type=int, default=300)
     parser.add_argument("--face-px", type=int, nargs="+", default=[128, 256])
     parser.add_argument("--rays", type=int, nargs="+", default=[1024, 4096])
+    parser.add_argument(
+        "--refine-below-px",
+        type=int,
+        nargs="+",
+        default=[0, REFINE_BELOW_PX],
+        help="landmarks under this many pixels of a face are measured on a magnified tile "
+        "(0: never)",
+    )
     parser.add_argument("--reference-rays", type=int, default=16384)
     parser.add_argument("--resolution-m", type=float, default=None)
     parser.add_argument("--json", action="store_true", help="one JSON object instead of text")
@@ -145,13 +155,13 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     try:
-        for px in args.face_px:
-            sr, dt, faces_per_vp = render_backend(scenario, eyes, measure, px)
+        for px, refine in itertools.product(args.face_px, args.refine_below_px):
+            sr, dt, views_per_vp = render_backend(scenario, eyes, measure, px, refine)
             rows.append(
                 {
-                    "backend": f"render {px} px",
+                    "backend": f"render {px} px, tiles <{refine} px",
                     "ms_per_viewpoint": 1e3 * dt / n,
-                    "faces_per_viewpoint": faces_per_vp,
+                    "views_per_viewpoint": views_per_vp,
                     "agreement": agreement(reference, sr),
                 }
             )
@@ -178,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     print("errors relative to the reference, per (viewpoint, landmark) with score > 0.2:")
     for row in rows:
         a = row["agreement"]
-        faces = f", {row['faces_per_viewpoint']:.2f} faces" if "faces_per_viewpoint" in row else ""
+        faces = f", {row['views_per_viewpoint']:.1f} views" if "views_per_viewpoint" in row else ""
         errors = (
             f"total {100 * a['total']:.2f} %, median {100 * a.get('median', 0):.2f} %, "
             f"p95 {100 * a.get('p95', 0):.1f} %, max {100 * a.get('max', 0):.1f} % "

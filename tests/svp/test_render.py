@@ -90,6 +90,23 @@ def test_sphere_measures_its_exact_cone() -> None:
 
 
 @needs_egl
+def test_small_distant_landmarks_are_measured_on_magnified_tiles() -> None:
+    """A 0.6 m ball at 6 m (a score of 0.26) covers some 30 pixels of a 128 px face: the
+    magnified tile measures it within 0.5 % (a plain face: 5 % off in the first case)."""
+    eye = np.array([0.0, 0.0, 1.5])
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.3)
+    # off a face's axis, and across the edge between two faces (a tile on each)
+    for direction in ((1.0, 0.13, 0.07), (1.0, 1.0, 0.05)):
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        b = ball.copy()
+        b.apply_translation(eye + 6.0 * d)
+        renderer = CubeMapRenderer(arrays=_arrays([_room()], [b]), face_px=128)
+        exact = 2.0 * math.pi * (1.0 - math.sqrt(1.0 - 0.3**2 / 6.0**2))
+        assert renderer.solid_angles_sr(eye)[0] == pytest.approx(exact, rel=0.005)
+        assert renderer.tiles_rendered >= 1
+
+
+@needs_egl
 def test_walls_occlude_from_both_sides_and_in_part() -> None:
     eye = np.array([0.0, 0.0, 1.5])
     panel = _panel((4.0, 0.0, 1.5), (0.02, 1.0, 1.0))
@@ -114,7 +131,9 @@ def test_other_landmarks_occlude_and_only_touched_faces_are_rendered() -> None:
     far = _panel((6.0, 0.0, 1.5), (0.02, 0.6, 0.6))
     near = _panel((3.0, 0.0, 1.5), (0.02, 1.2, 1.2))  # covers the far one entirely
     diagonal = _panel((3.0, 3.0, 1.5), (0.3, 0.3, 0.3))
-    renderer = CubeMapRenderer(arrays=_arrays([_room()], [far, near, diagonal]), face_px=64)
+    renderer = CubeMapRenderer(
+        arrays=_arrays([_room()], [far, near, diagonal]), face_px=64, refine_below_px=0
+    )
     sr = renderer.solid_angles_sr(eye, measure=np.array([True, True, False]))
     assert sr[0] == 0.0 and sr[1] > 0.1 and sr[2] == 0.0
     assert renderer.views_rendered == 1  # both measured panels lie on the +x face only
@@ -144,9 +163,9 @@ def _scene(tmp_path: Path, *, eye_heights_m: tuple[float, ...] = (1.1, 1.5, 1.9)
 
 @needs_egl
 def test_render_and_ray_backends_agree(tmp_path: Path) -> None:
-    """Measured on this scene (0.6 m cells, 256 px faces, 4096 rays): total within 0.3 %;
-    per cell where the score > 0.2, median 1.2 %, 95th percentile 5.4 %, worst 15 % (a sign
-    seen edge-on covers few pixels). The bounds below leave a margin over those figures."""
+    """Measured on this scene (0.6 m cells, 128 px faces with magnified tiles, 4096 rays):
+    total within 0.3 %; per cell where the score > 0.2, median 0.7 %, 95th percentile 2.6 %,
+    worst 5.9 %. The bounds below leave a margin over those figures."""
     scenario = load_scenario(_scene(tmp_path))
     nav = build_navgrid(scenario, resolution_m=0.6)
     heights = [1.2, 1.7]
@@ -161,13 +180,13 @@ def test_render_and_ray_backends_agree(tmp_path: Path) -> None:
     a = ray.solid_angle_sr.astype(np.float64)
     b = ren.solid_angle_sr.astype(np.float64)
     for li in range(len(scenario.landmarks)):
-        assert abs(b[li].sum() - a[li].sum()) / a[li].sum() < 0.02
+        assert abs(b[li].sum() - a[li].sum()) / a[li].sum() < 0.01
         seen = a[li] / VISIBILITY_UNIT_SR > 0.2
         assert seen.sum() > 50
         rel = np.abs(b[li][seen] - a[li][seen]) / a[li][seen]
-        assert np.median(rel) < 0.04
-        assert np.percentile(rel, 95) < 0.12
-        assert rel.max() < 0.25
+        assert np.median(rel) < 0.02
+        assert np.percentile(rel, 95) < 0.06
+        assert rel.max() < 0.12
         # both see the same cells: the door and the pillar cast the same shadows
         assert not ((b[li] == 0) & seen).any()
 
