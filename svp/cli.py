@@ -1,4 +1,4 @@
-"""``svp``: precompute a scenario's grids, plan a placement, print the JSON Schemas, render.
+"""svp: precompute a scenario's grids, plan a placement, print the JSON Schemas, render.
 
 Bad input (unknown scenario, malformed JSON, an invalid field, an unknown landmark, a position
 off the map) exits with status 2 and one line on stderr, never a traceback.
