@@ -7,6 +7,12 @@ weighted by its exact solid angle, so a landmark's solid angle is the sum of the
 pixels. Only the faces that some landmark's bounding cone touches are rendered, and only for
 the landmarks within reach of the cell (the ray backend's rule: beyond
 sqrt(A / (min_score · unit)) a landmark of largest projected area A cannot reach ``min_score``).
+A landmark that covers few pixels of a face is measured again on a magnified tile of that face
+(its pixels are still cube-map pixels, only smaller), so a distant sign near the visibility
+threshold is counted over hundreds of pixels rather than a few dozen.
+
+One OpenGL context serves the whole process (pyrender's EGL teardown would break any other),
+shared under a lock and released after each render so any thread may render next.
 
 Importing this module registers the backend as ``svp.visibility.BACKENDS["render"]``; the grid
 it returns has the same format as the ray backend's, so the planner cannot tell them apart.
