@@ -67,6 +67,8 @@ ZNEAR_M = 0.01
 REFINE_BELOW_PX = 1024
 #: ... unless it shows less than this on the face (sr): a score of 0.05, the default min_score.
 REFINE_ABOVE_SR = 0.05 * VISIBILITY_UNIT_SR
+#: Triangles the renderer may copy to draw a landmark's tile with two nodes instead of L + 1.
+SOLO_FACE_BUDGET = 4_000_000
 #: Largest magnification of such a tile (a 128 px face then has 2048 px across).
 MAX_ZOOM = 16
 #: Below this many viewpoints, worker processes cost more to start than they save.
@@ -226,6 +228,16 @@ def pixel_solid_angles_sr(x_edges: np.ndarray, y_edges: np.ndarray) -> np.ndarra
     return np.abs(F[1:, 1:] - F[1:, :-1] - F[:-1, 1:] + F[:-1, :-1])
 
 
+#: Segmentation colour of every triangle that is not a landmark.
+OCCLUDER_RGB = (255, 255, 255)
+
+
+def landmark_rgb(index: int) -> tuple[int, int, int]:
+    """Segmentation colour of a landmark: its index + 1 in 24 bits (0 is the background)."""
+    k = index + 1
+    return (k & 255, (k >> 8) & 255, (k >> 16) & 255)
+
+
 @dataclass(frozen=True)
 class SceneArrays:
     """What a renderer needs, as plain arrays (cheap to send to worker processes)."""
@@ -277,14 +289,22 @@ class SegmentationRenderer:
             arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
         )
         extent = float(np.ptp(arrays.vertices, axis=0).max()) if len(arrays.vertices) else 1.0
+        self._arrays = arrays
         self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._seg_map: dict[Any, tuple[int, int, int]] = {}
         occluder = arrays.face_landmark < 0
-        self._add_node(arrays.vertices, arrays.faces[occluder], (255, 255, 255))
+        node = self._add_node(arrays.vertices, arrays.faces[occluder])
+        if node is not None:
+            self._seg_map[node] = OCCLUDER_RGB
+        self._landmark_nodes: list[Any] = []
         for i in range(arrays.n_landmarks):
-            idx = i + 1
-            colour = (idx & 255, (idx >> 8) & 255, (idx >> 16) & 255)
-            self._add_node(arrays.vertices, arrays.faces[arrays.face_landmark == i], colour)
+            node = self._add_node(arrays.vertices, arrays.faces[arrays.face_landmark == i])
+            if node is not None:
+                self._seg_map[node] = landmark_rgb(i)
+            self._landmark_nodes.append(node)
+        # per landmark: {everything else: occluder, the landmark: its colour}, built on demand
+        self._solo_maps: dict[int, dict[Any, tuple[int, int, int]]] = {}
+        self._solo_faces = 0
         focal_px = (height_px / 2.0) / math.tan(yfov_rad / 2.0)
         #: (fx, fy, cx, cy) of the whole view; a tile of it is rendered with other ones
         self.intrinsics = (focal_px, focal_px, width_px / 2.0, height_px / 2.0)
@@ -295,27 +315,49 @@ class SegmentationRenderer:
         self._flags = pyrender.RenderFlags.SEG | pyrender.RenderFlags.SKIP_CULL_FACES
         self.views_rendered = 0
 
-    def _add_node(
-        self, vertices: np.ndarray, faces: np.ndarray, colour: tuple[int, int, int]
-    ) -> None:
+    def _add_node(self, vertices: np.ndarray, faces: np.ndarray) -> Any:
+        """A scene node of these triangles (drawn only when in a render's seg map), or None."""
         if len(faces) == 0:
-            return
+            return None
         used, inverse = np.unique(faces.ravel(), return_inverse=True)
         prim = self._pyrender.Primitive(
             positions=vertices[used].astype(np.float32),
             indices=inverse.reshape(-1, 3).astype(np.uint32),
             mode=self._pyrender.constants.GLTF.TRIANGLES,
         )
-        node = self._scene.add(self._pyrender.Mesh(primitives=[prim]))
-        self._seg_map[node] = colour
+        return self._scene.add(self._pyrender.Mesh(primitives=[prim]))
+
+    def _solo_map(self, landmark: int) -> dict[Any, tuple[int, int, int]]:
+        """Two nodes that draw the same picture of one landmark as the full map: it, and all
+        the rest merged (per-node overhead dominates a render). The full map once the merged
+        copies would exceed SOLO_FACE_BUDGET triangles in all."""
+        solo = self._solo_maps.get(landmark)
+        if solo is not None:
+            return solo
+        a = self._arrays
+        rest = a.face_landmark != landmark
+        node = self._landmark_nodes[landmark]
+        if node is None or self._solo_faces + int(rest.sum()) > SOLO_FACE_BUDGET:
+            return self._seg_map
+        self._solo_faces += int(rest.sum())
+        solo = {node: landmark_rgb(landmark)}
+        rest_node = self._add_node(a.vertices, a.faces[rest])
+        if rest_node is not None:
+            solo[rest_node] = OCCLUDER_RGB
+        self._solo_maps[landmark] = solo
+        return solo
 
     def render_ids(
-        self, pose: np.ndarray, *, intrinsics: tuple[float, float, float, float] | None = None
+        self,
+        pose: np.ndarray,
+        *,
+        intrinsics: tuple[float, float, float, float] | None = None,
+        only: int | None = None,
     ) -> np.ndarray:
         """Landmark index + 1 under each pixel (0: occluder or nothing), int[height, width].
 
         ``intrinsics`` (fx, fy, cx, cy in pixels) replaces the view's own, e.g. to render a
-        magnified tile of it.
+        magnified tile of it; ``only`` draws every landmark but that one as an occluder.
         """
         fx, fy, cx, cy = intrinsics if intrinsics is not None else self.intrinsics
         self._camera.fx, self._camera.fy, self._camera.cx, self._camera.cy = fx, fy, cx, cy
@@ -325,7 +367,7 @@ class SegmentationRenderer:
             width_px=self.width_px,
             height_px=self.height_px,
             flags=self._flags,
-            seg_node_map=self._seg_map,
+            seg_node_map=self._seg_map if only is None else self._solo_map(only),
         )
         c = colour.astype(np.int32)
         ids = c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
@@ -442,7 +484,9 @@ class CubeMapRenderer(SegmentationRenderer):
         s = 2.0 / P
         i0 = int(np.clip(math.floor((x.min() + 1.0) / s) - 1, 0, P - T))
         j0 = int(np.clip(math.floor((1.0 - y.max()) / s) - 1, 0, P - T))
-        ids = self.render_ids(pose, intrinsics=(P / 2.0, P / 2.0, P / 2.0 - i0, P / 2.0 - j0))
+        ids = self.render_ids(
+            pose, intrinsics=(P / 2.0, P / 2.0, P / 2.0 - i0, P / 2.0 - j0), only=li
+        )
         self.tiles_rendered += 1
         x_edges = -1.0 + (i0 + np.arange(T + 1)) * s
         y_edges = 1.0 - (j0 + np.arange(T + 1)) * s
