@@ -57,10 +57,10 @@ EGL_PACKAGES: tuple[str, ...] = (
 )
 EGL_HINT = "render backend needs EGL: apt-get install " + " ".join(EGL_PACKAGES)
 
-#: Pixels along each edge of a cube-map face. With the magnified tiles below, 128 px faces
-#: measured the mall better than plain 256 px ones (the paper's) at 1.5 times their cost:
-#: median error 0.7 % against 1.4 %, 95th percentile 3.8 % against 7.2 % (tools/bench_render.py).
-DEFAULT_FACE_PX = 128
+#: Pixels along each edge of a cube-map face: the paper's 256 per 90°. On the mall, against
+#: 16384 rays, with the magnified tiles below: median error 0.5 %, 95th percentile 2.5 %
+#: (plain faces: 1.3 %, 7.8 %) at about the cost of 128 px ones (tools/bench_render.py).
+DEFAULT_FACE_PX = 256
 #: Near clipping plane. Cell centres stand in free space, far closer to nothing than this.
 ZNEAR_M = 0.01
 #: A landmark covering fewer pixels of a face is measured again on a magnified tile of it.
@@ -69,7 +69,7 @@ REFINE_BELOW_PX = 1024
 REFINE_ABOVE_SR = 0.05 * VISIBILITY_UNIT_SR
 #: Triangles the renderer may copy to draw a landmark's tile with two nodes instead of L + 1.
 SOLO_FACE_BUDGET = 4_000_000
-#: Largest magnification of such a tile (a 128 px face then has 2048 px across).
+#: Largest magnification of such a tile (a 256 px face then has 4096 px across).
 MAX_ZOOM = 16
 #: Below this many viewpoints, worker processes cost more to start than they save.
 MIN_VIEWPOINTS_PER_WORKER = 400

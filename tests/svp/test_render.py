@@ -163,9 +163,9 @@ def _scene(tmp_path: Path, *, eye_heights_m: tuple[float, ...] = (1.1, 1.5, 1.9)
 
 @needs_egl
 def test_render_and_ray_backends_agree(tmp_path: Path) -> None:
-    """Measured on this scene (0.6 m cells, 128 px faces with magnified tiles, 4096 rays):
-    total within 0.3 %; per cell where the score > 0.2, median 0.7 %, 95th percentile 2.6 %,
-    worst 5.9 %. The bounds below leave a margin over those figures."""
+    """Measured on this scene (0.6 m cells, 256 px faces with magnified tiles, 4096 rays):
+    total within 0.05 %; per cell where the score > 0.2, median 0.5 %, 95th percentile 2.4 %,
+    worst 3.5 % (the rays' own noise is about 1 %). The bounds below leave a margin."""
     scenario = load_scenario(_scene(tmp_path))
     nav = build_navgrid(scenario, resolution_m=0.6)
     heights = [1.2, 1.7]
@@ -184,9 +184,9 @@ def test_render_and_ray_backends_agree(tmp_path: Path) -> None:
         seen = a[li] / VISIBILITY_UNIT_SR > 0.2
         assert seen.sum() > 50
         rel = np.abs(b[li][seen] - a[li][seen]) / a[li][seen]
-        assert np.median(rel) < 0.02
-        assert np.percentile(rel, 95) < 0.06
-        assert rel.max() < 0.12
+        assert np.median(rel) < 0.015
+        assert np.percentile(rel, 95) < 0.05
+        assert rel.max() < 0.08
         # both see the same cells: the door and the pillar cast the same shadows
         assert not ((b[li] == 0) & seen).any()
 
