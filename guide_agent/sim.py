@@ -340,6 +340,7 @@ class World:
                     self.visitor.yaw,
                 ),
                 "visitor_mode": self.visitor_mode,
+                "destination": self._destination,
                 "goal": None if self._goal is None else (self._goal.goal_id, self._goal.status),
             }
 
@@ -378,6 +379,7 @@ class World:
 
     def _handle(self, key: str, payload: bytes) -> None:
         k = self.keys
+        log.debug("got %d bytes on %s", len(payload), key)
         if key == k.nav_goal:
             goal = decode(NavGoal, payload, key=key)
             if goal is not None:

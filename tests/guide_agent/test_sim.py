@@ -273,6 +273,8 @@ def test_visitor_walks_off_after_farewell_and_a_new_one_steps_up(
         keys.dialogue_request,
         GuidanceRequest(request_id="r1", visitor_id="visitor", destination="cafe"),
     )
+    # two keys keep no order between them: let the request land first, as it does for real
+    assert recorder.wait_for(lambda _: world.snapshot()["destination"] == "cafe")
     sender.put(keys.dialogue_say, Utterance(request_id="r1", act="farewell", text="Goodbye"))
     assert recorder.wait_for(lambda _: world.snapshot()["visitor_mode"] == "leaving")
     n = len(recorder.on("perception/human/visitor"))
@@ -318,9 +320,14 @@ def test_malformed_payloads_are_logged_and_dropped(
     assert recorder.wait_for(
         lambda _: any(s["status"] == "succeeded" for s in nav_states(recorder, "ok"))
     )
-    dropped = [r for r in caplog.records if "dropped malformed" in r.getMessage()]
-    assert len(dropped) == 6 * len(garbage)
-    assert all("\n" not in r.getMessage() for r in dropped)
+
+    def dropped() -> list[logging.LogRecord]:
+        return [r for r in caplog.records if "dropped malformed" in r.getMessage()]
+
+    # samples on different keys keep no order between them: wait for all of them
+    assert recorder.wait_for(lambda _: len(dropped()) >= 6 * len(garbage))
+    assert len(dropped()) == 6 * len(garbage)
+    assert all("\n" not in r.getMessage() for r in dropped())
 
 
 def test_follow_policy_parses_and_refuses_nonsense() -> None:
