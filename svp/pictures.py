@@ -35,7 +35,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, FancyArrowPatch, Polygon
+from matplotlib.patches import Circle, FancyArrowPatch, Polygon, Rectangle
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from pydantic import ValidationError
 
@@ -71,6 +71,7 @@ VISITOR_COLOUR = "#1a9641"
 POINTED_COLOUR = "#d7191c"
 LANDMARK_COLOUR = "#e08a00"
 OUTLINE_COLOUR = "#ffe600"
+BLOCKED_COLOUR = "#c8c8c8"
 #: trimesh's colour for a mesh nobody coloured: such nodes get a colour by role instead.
 TRIMESH_DEFAULT_RGBA = (102, 102, 102, 255)
 FLOOR_RGBA = (0.80, 0.74, 0.62, 1.0)
@@ -132,14 +133,26 @@ def draw_floor_plan(ax: Axes, scenario: Scenario, navgrid: NavGrid | None) -> No
             blocked,
             origin="lower",
             extent=_grid_extent(navgrid),
-            cmap=mcolors.ListedColormap(["#c8c8c8"]),
+            cmap=mcolors.ListedColormap([BLOCKED_COLOUR]),
             alpha=0.55,
             interpolation="nearest",
             zorder=0,
         )
+        # an image has no legend entry: an empty patch of its colour stands for it
+        ax.add_patch(
+            Rectangle((0, 0), 0, 0, facecolor=BLOCKED_COLOUR, alpha=0.55, label="no room to stand")
+        )
     segs = floor_plan_segments(scenario)
     if len(segs):
-        ax.add_collection(LineCollection(list(segs), colors="#202020", linewidths=1.2, zorder=2))
+        ax.add_collection(
+            LineCollection(
+                list(segs),
+                colors="#202020",
+                linewidths=1.2,
+                zorder=2,
+                label=f"walls, cut {FLOOR_PLAN_CUT_M:g} m above the floor",
+            )
+        )
 
 
 def draw_landmarks(ax: Axes, scenario: Scenario, *, pointed: str | None) -> list[Label]:
