@@ -14,6 +14,7 @@ from matplotlib import image as mimage
 
 from svp import pictures, render
 from svp.cli import main as svp_main
+from svp.errors import RequestError
 from svp.models import LandmarkRequest, PlanRequest, PlanResult, Point2
 from svp.pictures import ViewRenderer, slice_scores, write_plan_pictures
 from svp.planner import Planner
@@ -156,9 +157,9 @@ def test_slice_scores_interpolate_between_layers_and_refuse_outside() -> None:
     assert "between the 1 and 2 m layers" in how
     exact, _ = slice_scores(grid, "sign", 2.0)
     assert exact[0, 0] * pictures.VISIBILITY_UNIT_SR == pytest.approx(0.03, rel=1e-6)
-    with pytest.raises(pictures.RequestError, match="outside the grid's layers"):
+    with pytest.raises(RequestError, match="outside the grid's layers"):
         slice_scores(grid, "sign", 2.5)
-    with pytest.raises(pictures.RequestError, match="unknown landmark"):
+    with pytest.raises(RequestError, match="unknown landmark"):
         slice_scores(grid, "door", 1.5)
 
 
