@@ -4,8 +4,13 @@ One robot and one visitor move along navigation-grid paths at their speeds. The 
 still until the robot asks it to follow (``ask_to_follow`` with a ``target``), then walks there
 as willingly as its follow policy says; after ``farewell`` it walks off toward its destination.
 Simulated time runs ``time_scale`` times faster than the wall clock, so a test runs a whole task
-in seconds. Every Zenoh callback only queues the decoded message: the world's state is owned by
-one thread, so no lock is needed and a slow path search never stalls Zenoh.
+in seconds. Every Zenoh callback only queues the raw sample: the world's state is changed by its
+one step thread (a small lock only guards the snapshot other threads may read), and a path
+search never runs on a Zenoh thread.
+
+Keys (``guide_agent.keys``): subscribes to nav/goal, nav/cancel, gesture/point, dialogue/say,
+dialogue/request and task/result; publishes perception/human/{visitor}, nav/state (at
+``rate_hz``, and at once on every goal change) and gesture/state; holds alive/sim.
 """
 
 from __future__ import annotations
@@ -216,7 +221,11 @@ class _Gesture:
 
 
 class World:
-    """Simulated perception, navigation and gestures of one robot and one visitor."""
+    """Simulated perception, navigation and gestures of one robot and one visitor.
+
+    ``navgrid`` defaults to the scenario's cached grid at ``config.resolution_m``. Bad
+    configuration (unknown preset, a start off the grid) is a one-line ValueError here, before
+    anything is declared on the session."""
 
     def __init__(
         self,
@@ -238,6 +247,10 @@ class World:
         )
         self.eye_height_m, visitor_speed = visitor_model(scenario, config)
         robot_xy = np.array((config.robot_start or scenario.base).as_tuple(), dtype=float)
+        if not on_grid(self.navgrid, robot_xy):
+            raise ValueError(
+                f"robot start ({robot_xy[0]:.2f}, {robot_xy[1]:.2f}) is off the navigation grid"
+            )
         self._visitor_start = visitor_start(
             self.navgrid, robot_xy=robot_xy, given=config.visitor_start
         )

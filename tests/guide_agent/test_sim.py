@@ -402,7 +402,8 @@ def test_unknown_scenario_exits_2_with_one_line() -> None:
         (["--follow", "sometimes"], "--follow"),
         (["--visitor-preset", "giant"], "unknown visitor preset"),
         (["--time-scale", "-3"], "--time-scale"),
-        (["--visitor-start", "40", "0"], "off the navigation grid"),
+        (["--visitor-start", "40", "0"], "visitor start (40.00, 0.00) is off the navigation"),
+        (["--robot-start", "2", "-3"], "robot start (2.00, -3.00) is off the navigation"),
     ],
 )
 def test_bad_command_line_exits_2_with_one_line(
