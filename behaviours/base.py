@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -67,6 +67,14 @@ class PlannerApi(Protocol):
     ) -> PlanRequest: ...
 
 
+class PeerStatus(Protocol):
+    """What the tree knows of its peers' liveliness (:class:`guide_agent.health.PeerWatch`)."""
+
+    def down(self, component: str) -> bool: ...
+
+    def deaths(self, component: str) -> int: ...
+
+
 @dataclass(frozen=True)
 class TaskContext:
     """Everything a behaviour needs besides its own parameters.
@@ -74,19 +82,23 @@ class TaskContext:
     ``report`` publishes a task's one TaskResult; ``phase_changed`` is called the moment a
     behaviour changes the phase (so even a phase that lasts less than a tick is announced).
     ``time_scale`` divides every wait of the agent's own (not the planner's compute time), so
-    a simulated world running K times faster is followed at the same pace.
+    a simulated world running K times faster is followed at the same pace. ``peers`` tells
+    which peers died (None: nobody watches liveliness); ``navigation_peer`` is the component
+    whose token stands for navigation (the sim's, in simulation).
     """
 
     bus: Bus
     scenario: Scenario
     planner: PlannerApi
-    executor: ThreadPoolExecutor
+    executor: Executor
     namespace: str
     report: Callable[[TaskResult], None]
     phase_changed: Callable[[], None] = lambda: None
     time_scale: float = 1.0
     guide_model: GuideModel | None = None
     params: PlannerParams | None = None
+    peers: PeerStatus | None = None
+    navigation_peer: str = "sim"
 
     def scaled(self, seconds: float) -> float:
         """A wait of ``seconds`` in the world's time, in wall-clock seconds."""
@@ -94,6 +106,10 @@ class TaskContext:
 
     def now(self) -> float:
         return self.bus.clock()
+
+    def peer_down(self, component: str) -> bool:
+        """True when ``component`` held a liveliness token and has withdrawn it."""
+        return self.peers is not None and self.peers.down(component)
 
 
 class TaskBehaviour(py_trees.behaviour.Behaviour):

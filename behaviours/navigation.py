@@ -36,6 +36,12 @@ def navigation_silent(behaviour: TaskBehaviour, silence_s: float = NAV_SILENCE_S
     )
 
 
+def navigation_down(behaviour: TaskBehaviour) -> bool:
+    """True when the navigation peer held a liveliness token and has withdrawn it: no goal
+    will ever be reached, so nothing should wait for one."""
+    return behaviour.ctx.peer_down(behaviour.ctx.navigation_peer)
+
+
 def robot_distance_m(behaviour: TaskBehaviour, target: Pose2 | None) -> float:
     """Straight-line distance from the robot's last reported pose to ``target`` (inf if unknown)."""
     nav = behaviour.ctx.bus.nav_state
@@ -48,8 +54,8 @@ class MoveTo(TaskBehaviour):
     """Drive the robot to ``target(self)`` and wait until navigation reports ``succeeded``.
 
     Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), falls silent
-    for ``silence_s``, or after ``timeout_s``; it leaves the robot stopped (NavCancel on
-    timeout, silence and pre-emption).
+    for ``silence_s``, withdraws its liveliness token, or after ``timeout_s``; it leaves the
+    robot stopped (NavCancel on timeout, silence, death and pre-emption).
     """
 
     def __init__(
@@ -91,6 +97,9 @@ class MoveTo(TaskBehaviour):
             if nav.status in ("aborted", "canceled"):
                 detail = f": {nav.detail}" if nav.detail else ""
                 return self.fail(f"navigation {nav.status}{detail}")
+        if navigation_down(self):
+            self._cancel("navigation died")
+            return self.fail(f"navigation is down (the {self.ctx.navigation_peer} died)")
         if navigation_silent(self, self.silence_s):
             self._cancel("navigation silent")
             return self.fail(f"navigation has not reported for {self.silence_s:g} s")

@@ -3,14 +3,19 @@
 The planner may take about a second, so :class:`PlanPlacement` submits it to a
 ``concurrent.futures`` worker in ``initialise`` and polls the future in ``update``; the tree keeps
 ticking meanwhile. Pre-emption cancels the future (a plan already computing is left to finish
-and its result is discarded).
+and its result is discarded). A Python thread cannot be killed, so with :class:`PlanWorkers` a
+call that overruns its timeout (or is pre-empted while computing) is abandoned to a thread of
+its own and the next plan gets a fresh worker instead of queueing behind it.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from concurrent.futures import Future
+import threading
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from typing import ParamSpec, TypeVar
 
 from py_trees.common import Status
 
@@ -25,6 +30,58 @@ log = logging.getLogger(__name__)
 
 #: Longest a plan may take (wall seconds, not scaled: it is computation, not the world's time).
 PLAN_TIMEOUT_S = 10.0
+#: Abandoned planner calls still running beyond this many: the planner counts as stuck.
+MAX_ABANDONED_PLANS = 4
+
+P = ParamSpec("P")
+T = TypeVar("T")
+
+
+class PlanWorkers(Executor):
+    """One planning thread at a time; :meth:`abandon` leaves an overrunning call to finish (or
+    hang) on its own thread and gives the next submission a fresh worker. At most
+    ``max_abandoned`` abandoned calls may still be running: beyond that :meth:`stuck` says so,
+    and callers fail at once rather than pile up threads."""
+
+    def __init__(self, *, name: str, max_abandoned: int = MAX_ABANDONED_PLANS) -> None:
+        self.name = name
+        self.max_abandoned = max_abandoned
+        self._lock = threading.Lock()
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._current: Future[object] | None = None
+        self._abandoned: list[Future[object]] = []
+        self.abandoned_total = 0
+
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
+        with self._lock:
+            future = self._executor.submit(fn, *args, **kwargs)
+            self._current = future  # type: ignore[assignment]
+            return future
+
+    def abandon(self, future: Future[T]) -> None:
+        """``future`` overran: let it run out on its own thread; new calls get a new thread."""
+        with self._lock:
+            if future is not self._current or future.done() or future.cancel():
+                return
+            self._current = None
+            self._abandoned.append(future)  # type: ignore[arg-type]
+            self.abandoned_total += 1
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=self.name)
+        log.warning("abandoned a planner call that overran (%d still running)", self.running())
+
+    def running(self) -> int:
+        """Abandoned calls still computing."""
+        with self._lock:
+            self._abandoned = [f for f in self._abandoned if not f.done()]
+            return len(self._abandoned)
+
+    def stuck(self) -> bool:
+        return self.running() >= self.max_abandoned
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        with self._lock:
+            self._executor.shutdown(wait=wait, cancel_futures=cancel_futures)
 
 
 def visitor_model_from(human: HumanState | None) -> VisitorModel:
@@ -70,8 +127,12 @@ class PlanPlacement(TaskBehaviour):
         except (SvpError, ValueError) as exc:
             self._error = str(exc).splitlines()[0]
             return
+        workers = self.ctx.executor
+        if isinstance(workers, PlanWorkers) and workers.stuck():
+            self._error = f"the planner is stuck ({workers.running()} earlier calls never returned)"
+            return
         self._deadline = self.ctx.now() + self.timeout_s
-        self._future = self.ctx.executor.submit(self.ctx.planner.plan, plan_request)
+        self._future = workers.submit(self.ctx.planner.plan, plan_request)
         self.feedback_message = "planning"
         log.info(
             "planning: guide (%.2f, %.2f) visitor (%.2f, %.2f) %d landmark(s)",
@@ -114,7 +175,7 @@ class PlanPlacement(TaskBehaviour):
         assert self._future is not None
         if not self._future.done():
             if self.ctx.now() >= self._deadline:
-                self._future.cancel()
+                self._abandon()
                 return self.fail(f"the planner took longer than {self.timeout_s:g} s")
             return Status.RUNNING
         try:
@@ -139,8 +200,15 @@ class PlanPlacement(TaskBehaviour):
         log.info("plan: %s", self.feedback_message)
         return Status.SUCCESS
 
+    def _abandon(self) -> None:
+        """Drop the current call; a computing one is abandoned so it cannot delay the next."""
+        if self._future is None or self._future.cancel() or self._future.done():
+            return
+        if isinstance(self.ctx.executor, PlanWorkers):
+            self.ctx.executor.abandon(self._future)
+
     def terminate(self, new_status: Status) -> None:
         if self.was_running(new_status) and self._future is not None:
-            self._future.cancel()
+            self._abandon()
             log.info("planning pre-empted: result will be discarded")
         self._future = None

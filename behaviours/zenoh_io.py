@@ -1,14 +1,18 @@
 """Zenoh plumbing for behaviours: subscriptions polled from the tick thread, typed publishing.
 
-Behaviours never block a tick, so nothing here waits: every subscription uses a bounded Zenoh
-channel (``RingChannel`` where only the latest samples matter, ``FifoChannel`` where none may be
-lost) and :meth:`Inbox.drain` empties it with ``try_recv``. Malformed payloads are decoded by
-:func:`guide_agent.transport.decode`, which logs one line and drops them.
+Behaviours never block a tick, so nothing here waits. Where only the latest samples matter
+(navigation, perception, gestures, answers) the Zenoh callback decodes each sample as it comes
+and keeps the valid ones in a bounded ring, so every malformed payload is logged, one line
+each, however fast they arrive; guidance requests, none of which may be lost, go through a
+``FifoChannel`` (Zenoh holds back the sender when it is full) that :meth:`Inbox.drain` empties
+with ``try_recv``. Malformed payloads are decoded by :func:`guide_agent.transport.decode`,
+which logs one line and drops them.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -42,39 +46,69 @@ REQUEST_FIFO_CAPACITY = 1024
 
 
 class Inbox(Generic[M]):
-    """One subscription whose samples the tick thread pulls with :meth:`drain`."""
+    """One subscription whose samples the tick thread pulls with :meth:`drain`.
+
+    ``ring``: decoded on arrival, the latest ``RING_CAPACITY`` valid ones kept; else a FIFO
+    channel decoded at drain time. ``received`` counts samples, ``dropped`` malformed ones."""
 
     def __init__(
         self, *, session: zenoh.Session, key: str, model: type[M], ring: bool = True
     ) -> None:
         self.key = key
         self.model = model
-        handler: (
-            zenoh.handlers.RingChannel[zenoh.Sample] | zenoh.handlers.FifoChannel[zenoh.Sample]
-        ) = (
-            zenoh.handlers.RingChannel(RING_CAPACITY)
-            if ring
-            else zenoh.handlers.FifoChannel(REQUEST_FIFO_CAPACITY)
-        )
-        self._sub = session.declare_subscriber(key, handler)
+        self.received = 0
         self.dropped = 0
+        self._lock = threading.Lock()
+        self._ring: deque[M] = deque(maxlen=RING_CAPACITY)
+        self._fifo: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]] | None = None
+        self._cb: zenoh.Subscriber[None] | None = None
+        if ring:
+            self._cb = session.declare_subscriber(key, self._on_sample)
+        else:
+            self._fifo = session.declare_subscriber(
+                key, zenoh.handlers.FifoChannel(REQUEST_FIFO_CAPACITY)
+            )
 
-    def drain(self, limit: int = 10_000) -> list[M]:
-        """Every sample received since the last call, decoded; malformed ones are dropped."""
-        out: list[M] = []
-        for _ in range(limit):
-            sample = self._sub.try_recv()
-            if sample is None:
-                break
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """Zenoh thread: decode now (one log line per malformed payload), keep the valid."""
+        try:
             msg = decode(self.model, sample.payload.to_bytes(), key=str(sample.key_expr))
+        except Exception as exc:  # never raise into Zenoh
+            log.warning("dropped a sample on %s: %s", self.key, type(exc).__name__)
+            msg = None
+        with self._lock:
+            self.received += 1
             if msg is None:
                 self.dropped += 1
             else:
+                self._ring.append(msg)
+
+    def drain(self, limit: int = 10_000) -> list[M]:
+        """Every valid sample received since the last call; malformed ones are dropped."""
+        if self._fifo is None:
+            with self._lock:
+                out = list(self._ring)
+                self._ring.clear()
+            return out
+        out = []
+        for _ in range(limit):
+            sample = self._fifo.try_recv()
+            if sample is None:
+                break
+            msg = decode(self.model, sample.payload.to_bytes(), key=str(sample.key_expr))
+            with self._lock:
+                self.received += 1
+                if msg is None:
+                    self.dropped += 1
+            if msg is not None:
                 out.append(msg)
         return out
 
     def close(self) -> None:
-        self._sub.undeclare()
+        for sub in (self._cb, self._fifo):
+            if sub is not None:
+                sub.undeclare()
+        self._cb = self._fifo = None
 
 
 @dataclass
@@ -153,9 +187,25 @@ class Bus:
         return self.humans.get(visitor_id)
 
     def _publisher(self, key: str) -> zenoh.Publisher:
+        """Results, utterances and commands block rather than drop when the link is congested
+        (a burst of 100 rejections must all arrive); status snapshots may be dropped."""
         pub = self._publishers.get(key)
         if pub is None:
-            pub = self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON)
+            k = self.keys
+            must_arrive = key in (
+                k.task_result,
+                k.dialogue_say,
+                k.nav_goal,
+                k.nav_cancel,
+                k.gesture_point,
+            )
+            pub = self.session.declare_publisher(
+                key,
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+                congestion_control=(
+                    zenoh.CongestionControl.BLOCK if must_arrive else zenoh.CongestionControl.DROP
+                ),
+            )
             self._publishers[key] = pub
         return pub
 

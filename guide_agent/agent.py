@@ -10,6 +10,12 @@ it waits in a FIFO queue of ``queue_size`` requests beside the one in service, a
 ``rejected`` as busy. Every request gets exactly one TaskResult: served ones from the tree,
 rejected ones at intake, and whatever is left when the agent stops gets ``failed``/``rejected``
 with the reason "the agent stopped".
+
+Peers: the agent watches the liveliness tokens ``guide/{r}/alive/*``. When a watched peer
+(``watched_peers``: the sim and the dialogue) that held its token withdraws it, the task in
+service ends ``failed`` with the reason ("the sim died ...") at the next tick: its motion is
+cancelled, and the robot returns to base unless navigation itself died. Requests taken while a
+watched peer is down fail the same way; once it is back they are served again.
 """
 
 from __future__ import annotations
@@ -31,11 +37,13 @@ from py_trees.common import Status
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from behaviours.base import PlannerApi, TaskContext
+from behaviours.planning import PlanWorkers
 from behaviours.task import Check, RequestQueue
 from behaviours.zenoh_io import Bus
-from guide_agent.keys import AGENT, Keys
+from guide_agent.health import PeerWatch
+from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys
 from guide_agent.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
-from guide_agent.transport import DEFAULT_LISTEN
+from guide_agent.transport import DEFAULT_LISTEN, one_line
 from guide_agent.tree import build_tree, render
 from svp.errors import ScenarioError, SvpError
 from svp.models import GuideModel, PlannerParams, PlanRequest
@@ -50,7 +58,15 @@ MAX_PENDING_QUERIES = 32
 class AgentConfig(BaseModel):
     """Every wait of the agent, with its default. World seconds are divided by ``time_scale``;
     the planner's timeout is compute time and is not. Defaults marked (F) are those of the
-    supervisor the paper's authors used (FACTS.md)."""
+    supervisor the paper's authors used (FACTS.md).
+
+    Request policy (docs/RELIABILITY.md): requests are served one at a time in arrival order;
+    at most ``queue_size`` wait beside the one in service and any more are answered
+    ``rejected`` with a reason starting "busy"; an unknown destination is ``rejected`` at once.
+    Each request gets exactly one TaskResult, also when the agent stops (then ``failed`` for
+    the one in service, ``rejected`` for those waiting, reason "the agent stopped").
+    A planner call that overruns ``plan_timeout_s`` fails its task and is abandoned to its
+    own thread, so the next task plans at once."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -86,6 +102,14 @@ class AgentConfig(BaseModel):
     )
     base_tolerance_m: float = Field(0.3, ge=0.0, description="Robot this close is at base.")
     plan_timeout_s: float = Field(10.0, gt=0.0, description="Planner compute time, wall s.")
+    watched_peers: tuple[str, ...] = Field(
+        (SIM, DIALOGUE),
+        description="Components whose liveliness token withdrawn ends the task in service "
+        "failed (only once they held one).",
+    )
+    navigation_peer: str = Field(
+        SIM, min_length=1, description="Component whose token stands for navigation."
+    )
     guide_model: GuideModel | None = Field(None, description="None: the planner's default.")
     params: PlannerParams | None = Field(None, description="None: the planner's defaults.")
 
@@ -109,7 +133,9 @@ class GuideAgent:
         self.config = config or AgentConfig()
         self.bus = Bus(session=session, keys=keys)
         self.queue = RequestQueue(self.config.queue_size)
-        self._plan_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="agent-plan")
+        self._plan_executor = PlanWorkers(name="agent-plan")
+        self._wake = threading.Event()  # a request, an answer or a peer change: tick now
+        self.peers = PeerWatch(session=session, keys=keys, on_change=self._wake.set)
         self._query_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="svp-query")
         self._pending_queries = 0
         self._pending_lock = threading.Lock()
@@ -125,6 +151,8 @@ class GuideAgent:
             time_scale=self.config.time_scale,
             guide_model=self.config.guide_model,
             params=self.config.params,
+            peers=self.peers,
+            navigation_peer=self.config.navigation_peer,
         )
         self.root = build_tree(ctx=self.ctx, config=self.config, queue=self.queue)
         self.tree = py_trees.trees.BehaviourTree(self.root)
@@ -136,7 +164,6 @@ class GuideAgent:
         self._last_phase: tuple[str | None, str] | None = None
         self._statuses: dict[str, Status] = {}
         self._stop = threading.Event()
-        self._wake = threading.Event()  # a request or an answer arrived: tick now
         self._wake_subs: list[zenoh.Subscriber[None]] = []
         self._thread: threading.Thread | None = None
         self._queryable: zenoh.Queryable[None] | None = None
@@ -157,6 +184,7 @@ class GuideAgent:
         for key in (self.keys.dialogue_request, self.keys.dialogue_answer):
             self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
         self._queryable = self.session.declare_queryable(self.keys.svp_plan, self._on_query)
+        self.peers.start()
         self.tree.setup(timeout=5.0)
         self._token = self.session.liveliness().declare_token(self.keys.alive(AGENT))
         self._stop.clear()
@@ -197,6 +225,7 @@ class GuideAgent:
         if self._token is not None:
             self._token.undeclare()
             self._token = None
+        self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
         self._query_executor.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
@@ -391,17 +420,21 @@ class GuideAgent:
         payload = query.payload
         if payload is None:
             query.reply_err("empty query: the payload must be a PlanRequest (JSON)")
+            log.warning("svp/plan: rejected a query: no payload")
             return
         try:
             request = PlanRequest.model_validate_json(payload.to_bytes())
         except ValidationError as exc:
             first = exc.errors()[0]
             loc = ".".join(str(p) for p in first["loc"]) or "payload"
-            query.reply_err(f"invalid PlanRequest: {loc}: {first['msg']}"[:500])
-            log.info("svp/plan: rejected a query: %s: %s", loc, first["msg"])
+            why = one_line(f"{loc}: {first['msg']}")
+            query.reply_err(f"invalid PlanRequest: {why}")
+            log.warning("svp/plan: rejected a query: %s", why)
             return
         except (ValueError, UnicodeDecodeError) as exc:
-            query.reply_err(f"invalid PlanRequest: {str(exc).splitlines()[0]}"[:500])
+            why = one_line(str(exc))
+            query.reply_err(f"invalid PlanRequest: {why}")
+            log.warning("svp/plan: rejected a query: %s", why)
             return
         with self._pending_lock:
             if self._pending_queries >= MAX_PENDING_QUERIES:
@@ -419,10 +452,12 @@ class GuideAgent:
         try:
             result = self.planner.plan(request)
         except (SvpError, ValueError) as exc:
-            query.reply_err(f"bad request: {str(exc).splitlines()[0]}"[:500])
+            why = one_line(str(exc))
+            query.reply_err(f"bad request: {why}")
+            log.warning("svp/plan: rejected a query: %s", why)
         except Exception as exc:  # a planner bug answers this query, never kills the agent
-            log.exception("svp/plan: planner failed")
-            query.reply_err(f"planner failed: {type(exc).__name__}: {exc}".splitlines()[0][:500])
+            log.error("svp/plan: planner failed: %s", one_line(f"{type(exc).__name__}: {exc}"))
+            query.reply_err(one_line(f"planner failed: {type(exc).__name__}: {exc}"))
         else:
             query.reply(
                 self.keys.svp_plan,

@@ -60,6 +60,17 @@ def open_session(options: ZenohOptions) -> zenoh.Session:
     return zenoh.open(make_config(options))
 
 
+#: Longest piece of a log line or a reply error that comes from someone else's input.
+MAX_LINE_CHARS = 300
+
+
+def one_line(text: str, *, limit: int = MAX_LINE_CHARS) -> str:
+    """``text`` as one printable line of at most ``limit`` characters (payloads may put
+    newlines and control characters into field names that error messages repeat)."""
+    flat = " ".join("".join(c if c.isprintable() else " " for c in text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
 def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
     """Parse one payload; on bad input log one line naming the key and the problem, return None."""
     try:
@@ -67,7 +78,14 @@ def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
     except ValidationError as exc:
         first = exc.errors()[0]
         loc = ".".join(str(p) for p in first["loc"]) or "payload"
-        log.warning("dropped malformed %s on %s: %s: %s", model.__name__, key, loc, first["msg"])
-    except (ValueError, UnicodeDecodeError) as exc:
-        log.warning("dropped malformed %s on %s: %s", model.__name__, key, str(exc).splitlines()[0])
+        log.warning(
+            "dropped malformed %s on %s: %s",
+            model.__name__,
+            one_line(key),
+            one_line(f"{loc}: {first['msg']}"),
+        )
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        log.warning(
+            "dropped malformed %s on %s: %s", model.__name__, one_line(key), one_line(str(exc))
+        )
     return None

@@ -12,7 +12,10 @@ blackboard every tick, whose second branch is the task)::
             ├── Serve: acknowledge, locate both, plan and guide (re-planned a bounded number of
             │   times), point until seen (again, then fallbacks), route if any, farewell,
             │   return to base, result succeeded
-            └── Recover: apologize, return to base, result failed with the reason
+            │   (beside it, "Peers alive" fails the moment a watched peer's liveliness token
+            │   goes: the running step is pre-empted, its motion cancelled)
+            └── Recover: apologize, return to base (unless navigation died), result failed
+                with the reason
 
 Optional steps are ``Selector(memory=True)[Check("not needed"), step]``: the Check's feedback
 says why a step was skipped.
@@ -32,7 +35,8 @@ from py_trees.decorators import FailureIsSuccess
 from behaviours.base import SetPhase, TaskBehaviour, TaskContext
 from behaviours.dialogue import Say, WaitForAnswer, landmark_words
 from behaviours.gestures import PointAt
-from behaviours.navigation import MoveTo, navigation_silent, robot_distance_m
+from behaviours.navigation import MoveTo, navigation_down, navigation_silent, robot_distance_m
+from behaviours.peers import PeersAlive
 from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVisitor
 from behaviours.planning import PlanPlacement
 from behaviours.task import (
@@ -346,9 +350,10 @@ class TreeBuilder:
                             predicate=lambda b: (
                                 robot_distance_m(b, _base_pose(b)) <= c.base_tolerance_m
                                 or navigation_silent(b, c.perception_lost_s)
+                                or navigation_down(b)
                             ),
-                            because=f"within {c.base_tolerance_m:g} m of the base, or no "
-                            f"NavState for {c.perception_lost_s:g} s",
+                            because=f"within {c.base_tolerance_m:g} m of the base, no "
+                            f"NavState for {c.perception_lost_s:g} s, or navigation died",
                         ),
                         step=self.move_to("Drive to base", _base_pose),
                     ),
@@ -396,6 +401,17 @@ class TreeBuilder:
             ],
         )
 
+    def serve_while_peers_live(self) -> Parallel:
+        """Serve, pre-empted (motion cancelled, then Recover) the moment a watched peer dies."""
+        serve = self.serve()
+        guard = PeersAlive("Peers alive", ctx=self.ctx, components=self.config.watched_peers)
+        # the guard ticks after the task, so its reason wins when both fail in one tick
+        return Parallel(
+            "Serve while the peers live",
+            policy=ParallelPolicy.SuccessOnSelected(children=[serve], synchronise=False),
+            children=[serve, guard],
+        )
+
     def recover(self) -> Sequence:
         ctx = self.ctx
         return Sequence(
@@ -423,7 +439,9 @@ class TreeBuilder:
             children=[
                 TakeRequest("Take a request", ctx=ctx, queue=self.queue),
                 Selector(
-                    "Serve, else recover", memory=True, children=[self.serve(), self.recover()]
+                    "Serve, else recover",
+                    memory=True,
+                    children=[self.serve_while_peers_live(), self.recover()],
                 ),
             ],
         )

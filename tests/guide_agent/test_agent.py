@@ -380,6 +380,7 @@ def test_world_dying_mid_guiding_fails_the_task_with_the_reason(
     assert (
         "lost sight of the visitor" in result.reason
         or "navigation has not reported" in result.reason
+        or "the sim died" in result.reason  # its liveliness token went (tests/.../test_faults.py)
     )
     assert acts(d)[-1] == "apologize"
 
