@@ -380,16 +380,22 @@ class Demo:
         self.spawn("sim", sim_argv)
         with _stop_on_signals() as stopped:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
-            for component in (AGENT, SIM):
-                left = max(0.1, deadline - time.monotonic())
-                if not wait_for_token(
-                    session, self.keys.alive(component), timeout_s=left, stop=stopped
-                ):
-                    if stopped.is_set():
-                        return 130
-                    self.say(f"{component} did not come up within {STARTUP_TIMEOUT_S:g} s")
+            waiting = [AGENT, SIM]
+            while waiting:
+                if stopped.is_set():
+                    return 130
+                dead = self.died()
+                if dead is not None:
+                    self.say(f"{dead.name} exited ({dead.proc.returncode}) while starting")
                     self.tail_logs()
                     return 1
+                if time.monotonic() > deadline:
+                    self.say(f"{', '.join(waiting)} not up within {STARTUP_TIMEOUT_S:g} s")
+                    self.tail_logs()
+                    return 1
+                key = self.keys.alive(waiting[0])
+                if wait_for_token(session, key, timeout_s=0.2, stop=stopped):
+                    waiting.pop(0)
             self._drain(timeline)  # what they said while coming up, in order
             self.say(f"{timeline.stamp()}  agent and sim are up; logs in {self.log_dir}")
             dialogue = ["dialogue", *common, "--timeout-s", f"{a.timeout_s:g}"]
