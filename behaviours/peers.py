@@ -19,13 +19,17 @@ log = logging.getLogger(__name__)
 
 
 class PeersAlive(TaskBehaviour):
-    """RUNNING while every watched component lives; FAILURE (not retryable) when one that
-    held its token withdrew it before or during this task. A component that never held a
-    token is not judged (its silence timeouts still apply)."""
+    """RUNNING while every watched component lives (SUCCESS at once with ``watch=False``, a
+    check before starting); FAILURE (not retryable) when one that held its token withdrew it
+    before or during this task. A component that never held a token is not judged (its
+    silence timeouts still apply)."""
 
-    def __init__(self, name: str, *, ctx: TaskContext, components: Sequence[str]) -> None:
+    def __init__(
+        self, name: str, *, ctx: TaskContext, components: Sequence[str], watch: bool = True
+    ) -> None:
         super().__init__(name, ctx=ctx)
         self.components = tuple(components)
+        self.watch = watch
         self._deaths_at_start: dict[str, int] = {}
 
     def initialise(self) -> None:
@@ -38,7 +42,7 @@ class PeersAlive(TaskBehaviour):
     def update(self) -> Status:
         peers = self.ctx.peers
         if peers is None:
-            return Status.RUNNING
+            return Status.RUNNING if self.watch else Status.SUCCESS
         for component in self.components:
             died = peers.deaths(component) > self._deaths_at_start.get(component, 0)
             if died:
@@ -47,4 +51,4 @@ class PeersAlive(TaskBehaviour):
                 return self.fail(f"the {component} died (liveliness token withdrawn){state}")
             if peers.down(component):
                 return self.fail(f"the {component} is down (no liveliness token)")
-        return Status.RUNNING
+        return Status.RUNNING if self.watch else Status.SUCCESS

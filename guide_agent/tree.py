@@ -401,15 +401,24 @@ class TreeBuilder:
             ],
         )
 
-    def serve_while_peers_live(self) -> Parallel:
-        """Serve, pre-empted (motion cancelled, then Recover) the moment a watched peer dies."""
+    def serve_while_peers_live(self) -> Sequence:
+        """Serve only with every watched peer up, pre-empted (motion cancelled, then Recover)
+        the moment one dies."""
         serve = self.serve()
-        guard = PeersAlive("Peers alive", ctx=self.ctx, components=self.config.watched_peers)
-        # the guard ticks after the task, so its reason wins when both fail in one tick
-        return Parallel(
-            "Serve while the peers live",
-            policy=ParallelPolicy.SuccessOnSelected(children=[serve], synchronise=False),
-            children=[serve, guard],
+        peers = self.config.watched_peers
+        guard = PeersAlive("Peers alive", ctx=self.ctx, components=peers)
+        return Sequence(
+            "Serve with the peers up",
+            memory=True,
+            children=[
+                PeersAlive("Peers up?", ctx=self.ctx, components=peers, watch=False),
+                # the guard ticks after the task, so its reason wins when both fail in a tick
+                Parallel(
+                    "Serve while the peers live",
+                    policy=ParallelPolicy.SuccessOnSelected(children=[serve], synchronise=False),
+                    children=[serve, guard],
+                ),
+            ],
         )
 
     def recover(self) -> Sequence:
