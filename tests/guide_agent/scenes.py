@@ -15,6 +15,7 @@ Plan view (z up, metres; the base desk at the origin)::
 * ``cafe``: WestSign is on the west wall straight behind the robot, seen from the desk
   (no guiding); its second route uses NorthSign (a fallback).
 * ``exit``: only EastSign, hidden by the partition: the visitor must be guided.
+* A closed pen at x 8..10, y 2..4: free floor inside that no path reaches.
 * ``library``: SouthSign, low behind a 1.35 m railing: an adult (eye 1.7 m) sees it over the
   railing from the desk, a child (eye 1.1 m) must step back to see its top over the railing.
 """
@@ -102,6 +103,11 @@ def make_hall(tmp_path: Path, *, resolution_m: float = 0.4) -> Path:
         box("WallNorth", (x0, y1, 0.0), (x1, y1 + t, WALL_H_M)),
         box("Partition", (1.95, y0, 0.0), (2.05, 0.5, WALL_H_M)),
         box("Railing", (-0.8, -1.05, 0.0), (1.95, -0.95, RAILING_H_M)),
+        # a closed pen: free floor inside that no path reaches
+        box("PenWest", (8.0, 2.0, 0.0), (8.1, 4.1, WALL_H_M)),
+        box("PenEast", (10.0, 2.0, 0.0), (10.1, 4.1, WALL_H_M)),
+        box("PenSouth", (8.0, 2.0, 0.0), (10.1, 2.1, WALL_H_M)),
+        box("PenNorth", (8.0, 4.0, 0.0), (10.1, 4.1, WALL_H_M)),
         sign("WestSign", center=(x0 + 0.03, 0.0, 1.8), size=(0.05, 2.0, 1.0)),
         sign("NorthSign", center=(0.5, y1 - 0.03, 1.8), size=(2.0, 0.05, 1.0)),
         sign("EastSign", center=(x1 - 0.03, -3.0, 1.8), size=(0.05, 3.0, 1.5)),

@@ -102,18 +102,22 @@ def test_robot_drives_a_continuous_path_to_its_goal(
     assert moving, "the robot was seen on its way"
 
 
-def test_goal_off_the_grid_is_aborted_with_a_reason(
+def test_goal_off_the_grid_or_unreachable_is_aborted_with_a_reason(
     zenoh_net: ZenohNet, keys: Keys, hall: Hall, recorder: Recorder, world_factory
 ) -> None:
     sender, worlds = world_factory
     world = start_world(zenoh_net, keys, hall, worlds)
     sender.put(keys.nav_goal, NavGoal(goal_id="wall", x=2.0, y=-3.0))  # inside the partition
     sender.put(keys.nav_goal, NavGoal(goal_id="away", x=40.0, y=0.0))  # off the map
-    assert recorder.wait_for(lambda _: bool(nav_states(recorder, "away")))
+    sender.put(keys.nav_goal, NavGoal(goal_id="pen", x=9.05, y=3.05))  # free, but walled in
+    assert recorder.wait_for(lambda _: bool(nav_states(recorder, "pen")))
     for gid in ("wall", "away"):
         state = nav_states(recorder, gid)[0]
         assert state["status"] == "aborted"
         assert "off the navigation grid" in state["detail"]
+    assert on_grid(hall.navgrid, np.array([9.05, 3.05]))
+    pen = nav_states(recorder, "pen")[0]
+    assert pen["status"] == "aborted" and "no path" in pen["detail"]
     assert world.snapshot()["robot"][:2] == pytest.approx((0.0, 0.0))
 
 
@@ -122,7 +126,7 @@ def test_new_goal_replaces_the_old_and_cancel_stops_the_robot(
 ) -> None:
     sender, worlds = world_factory
     world = start_world(zenoh_net, keys, hall, worlds)
-    sender.put(keys.nav_goal, NavGoal(goal_id="far", x=10.0, y=3.0))
+    sender.put(keys.nav_goal, NavGoal(goal_id="far", x=11.0, y=0.0))
     sender.put(keys.nav_goal, NavGoal(goal_id="near", x=-1.0, y=2.0))
     assert recorder.wait_for(
         lambda _: any(s["status"] == "canceled" for s in nav_states(recorder, "far"))
