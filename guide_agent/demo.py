@@ -239,6 +239,8 @@ class Demo:
         self._inbox: queue.SimpleQueue[tuple[str, bytes, float]] = queue.SimpleQueue()
         self.session: zenoh.Session | None = None
         self._planner: Any = None
+        self._plans: list[tuple[Any, PlanResult]] = []  # (PlanRequest, PlanResult) per task
+        self._plans_lock = threading.Lock()
 
     def say(self, line: str) -> None:
         print(line, file=self.out, flush=True)
@@ -427,6 +429,7 @@ class Demo:
                     self.say(line)
                 self._maybe_query_plan(key, payload, timeline, scenario, model, planned)
             ok = all(r.outcome == "succeeded" for r in timeline.results)
+            self._write_pictures(scenario)
             self.say(
                 f"{timeline.stamp()}  {'task succeeded' if ok else 'task did not succeed'} "
                 f"({', '.join(r.outcome for r in timeline.results)})"
@@ -436,6 +439,24 @@ class Demo:
             else:
                 self.say(f"logs kept in {self.log_dir}")
             return 0 if ok else 1
+
+    def _write_pictures(self, scenario: Scenario) -> None:
+        """Pictures of each task's plan (top-down plan, both agents' views), paths printed."""
+        if self.args.no_pictures:
+            return
+        from svp.pictures import write_plan_pictures
+
+        with self._plans_lock:
+            plans = list(self._plans)
+        root = self.args.pictures_dir or Path(tempfile.mkdtemp(prefix="guide-demo-pictures-"))
+        for i, (plan_request, result) in enumerate(plans, start=1):
+            out_dir = Path(root) / f"task-{i}"
+            try:
+                paths = write_plan_pictures(scenario, plan_request, result, out_dir)
+            except Exception as exc:  # pictures are a nicety: report, never fail the demo
+                self.say(f"pictures of task {i} not written: {str(exc).splitlines()[0]}")
+                continue
+            self.say(f"pictures of task {i}: {', '.join(str(p) for p in paths)}")
 
     def _drain(self, timeline: Timeline) -> None:
         while True:
@@ -494,6 +515,8 @@ class Demo:
                 if reply.ok is not None:
                     result = PlanResult.model_validate_json(reply.ok.payload.to_bytes())
                     self.say(timeline.describe_plan(result))
+                    with self._plans_lock:
+                        self._plans.append((plan_request, result))
                 elif reply.err is not None:
                     self.say(
                         f"{timeline.stamp()}  plan query failed: {reply.err.payload.to_string()}"
@@ -562,6 +585,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="T",
         help="give up after T wall seconds (default 120)",
     )
+    parser.add_argument(
+        "--pictures-dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="where to write each task's plan pictures (default: a new temporary folder)",
+    )
+    parser.add_argument("--no-pictures", action="store_true", help="write no pictures")
     parser.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
 
 

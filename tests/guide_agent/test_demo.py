@@ -41,9 +41,14 @@ def processes_with(marker: str) -> list[int]:
     return pids
 
 
-def test_demo_guides_points_and_exits_0(hall: Hall) -> None:
+def test_demo_guides_points_and_exits_0(hall: Hall, tmp_path: Path) -> None:
     robot = f"demo{uuid.uuid4().hex[:8]}"
-    proc = demo(str(hall.root), "--time-scale", "20", "--robot", robot, "--timeout-s", "60")
+    pictures = tmp_path / "pictures"
+    proc = demo(
+        str(hall.root),
+        *("--time-scale", "20", "--robot", robot, "--timeout-s", "60"),
+        *("--pictures-dir", str(pictures)),
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
     out = proc.stdout
     assert "asking for exit" in out, "the default destination is one that needs guiding"
@@ -66,6 +71,10 @@ def test_demo_guides_points_and_exits_0(hall: Hall) -> None:
     ]
     assert order == sorted(order)
     assert processes_with(f"--robot {robot}") == []
+    # the task's plan is drawn, and the demo says where
+    plan_png = pictures / "task-1" / "plan.png"
+    assert f"pictures of task 1: {plan_png}" in out
+    assert plan_png.read_bytes().startswith(b"\x89PNG") and plan_png.stat().st_size > 20_000
 
 
 def test_demo_exits_1_when_the_visitor_will_not_follow(hall: Hall) -> None:
