@@ -420,7 +420,7 @@ class GuideAgent:
         payload = query.payload
         if payload is None:
             query.reply_err("empty query: the payload must be a PlanRequest (JSON)")
-            log.warning("svp/plan: rejected a query: no payload")
+            log.warning("svp/plan: rejected an invalid PlanRequest: no payload")
             return
         try:
             request = PlanRequest.model_validate_json(payload.to_bytes())
@@ -429,12 +429,20 @@ class GuideAgent:
             loc = ".".join(str(p) for p in first["loc"]) or "payload"
             why = one_line(f"{loc}: {first['msg']}")
             query.reply_err(f"invalid PlanRequest: {why}")
-            log.warning("svp/plan: rejected a query: %s", why)
+            log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
             return
         except (ValueError, UnicodeDecodeError) as exc:
             why = one_line(str(exc))
             query.reply_err(f"invalid PlanRequest: {why}")
-            log.warning("svp/plan: rejected a query: %s", why)
+            log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
+            return
+        served = self._served_resolutions()
+        asked = request.params.resolution_m
+        if asked is not None and all(abs(asked - r) > 1e-9 for r in served):
+            # building grids at another resolution takes minutes: never on a stranger's query
+            why = f"params.resolution_m {asked:g} m not served (only {', '.join(map(str, served))})"
+            query.reply_err(f"bad request: {why}")
+            log.warning("svp/plan: refused a request: %s", why)
             return
         with self._pending_lock:
             if self._pending_queries >= MAX_PENDING_QUERIES:
@@ -448,13 +456,21 @@ class GuideAgent:
                 self._pending_queries -= 1
             query.reply_err("the agent is stopping")
 
+    def _served_resolutions(self) -> list[float]:
+        """Grid resolutions the queryable plans at: the scenario's and the agent's own."""
+        served = [float(self.scenario.spec.grid.resolution_m)]
+        own = self.config.params.resolution_m if self.config.params is not None else None
+        if own is not None:
+            served.append(float(own))
+        return served
+
     def _serve_query(self, query: zenoh.Query, request: PlanRequest) -> None:
         try:
             result = self.planner.plan(request)
         except (SvpError, ValueError) as exc:
             why = one_line(str(exc))
             query.reply_err(f"bad request: {why}")
-            log.warning("svp/plan: rejected a query: %s", why)
+            log.warning("svp/plan: refused a request: %s", why)
         except Exception as exc:  # a planner bug answers this query, never kills the agent
             log.error("svp/plan: planner failed: %s", one_line(f"{type(exc).__name__}: {exc}"))
             query.reply_err(one_line(f"planner failed: {type(exc).__name__}: {exc}"))
