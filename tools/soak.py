@@ -1,0 +1,321 @@
+"""Soak benchmark: back-to-back guidance tasks against a real agent process for many minutes.
+
+Starts ``guide-agent run`` and ``guide-agent sim`` as separate OS processes on loopback, then
+plays a visitor that asks for the scenario's destinations in turn (answering ``yes`` and
+``seen``), one task after the other, until the time is up. Prints, at the end, the outcomes,
+latency percentiles (request to first utterance, request to result) and the agent process's
+resident memory over the run (first, peak, last, trend). Not a test: figures only.
+
+    python3 tools/soak.py --minutes 10 --scenario lab --time-scale 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import zenoh  # noqa: E402
+
+from guide_agent.dialogue import wait_for_token  # noqa: E402
+from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
+from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
+from guide_agent.transport import ZenohOptions, decode, open_session  # noqa: E402
+from svp.errors import SvpError  # noqa: E402
+from svp.scenario import load_scenario  # noqa: E402
+
+log = logging.getLogger("soak")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def rss_mb(pid: int) -> float | None:
+    """Resident memory of a process (Linux ``/proc``), None once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def percentiles(values_s: list[float]) -> str:
+    if not values_s:
+        return "n/a"
+    ms = sorted(v * 1000.0 for v in values_s)
+
+    def at(q: float) -> float:
+        return ms[min(len(ms) - 1, int(round(q * (len(ms) - 1))))]
+
+    return (
+        f"p50 {at(0.5):.0f} ms, p90 {at(0.9):.0f} ms, p99 {at(0.99):.0f} ms, "
+        f"max {ms[-1]:.0f} ms (n={len(ms)})"
+    )
+
+
+def trend_mb_per_h(samples: list[tuple[float, float]]) -> float:
+    """Least-squares slope of RSS over time, MB per hour."""
+    if len(samples) < 2:
+        return 0.0
+    ts = [t for t, _ in samples]
+    ms = [m for _, m in samples]
+    mt, mm = sum(ts) / len(ts), sum(ms) / len(ms)
+    var = sum((t - mt) ** 2 for t in ts)
+    if var == 0.0:
+        return 0.0
+    return sum((t - mt) * (m - mm) for t, m in samples) / var * 3600.0
+
+
+@dataclass
+class Visitor:
+    """The dialogue side: one request at a time, answers yes/seen, times every task."""
+
+    session: zenoh.Session
+    keys: Keys
+    events: queue.SimpleQueue[tuple[float, Utterance | TaskResult]] = field(
+        default_factory=queue.SimpleQueue
+    )
+
+    def __post_init__(self) -> None:
+        k = self.keys
+        self._subs = [
+            self.session.declare_subscriber(k.dialogue_say, self._on_say),
+            self.session.declare_subscriber(k.task_result, self._on_result),
+        ]
+        self._token = self.session.liveliness().declare_token(k.alive(DIALOGUE))
+        block = zenoh.CongestionControl.BLOCK
+        self.pub_request = self.session.declare_publisher(
+            k.dialogue_request, congestion_control=block
+        )
+        self.pub_answer = self.session.declare_publisher(
+            k.dialogue_answer, congestion_control=block
+        )
+
+    def _on_say(self, sample: zenoh.Sample) -> None:
+        u = decode(Utterance, sample.payload.to_bytes(), key="say")
+        if u is not None:
+            self.events.put((time.perf_counter(), u))
+
+    def _on_result(self, sample: zenoh.Sample) -> None:
+        r = decode(TaskResult, sample.payload.to_bytes(), key="result")
+        if r is not None:
+            self.events.put((time.perf_counter(), r))
+
+    def task(self, destination: str, timeout_s: float) -> tuple[float | None, float, TaskResult]:
+        """(s to the first utterance, s to the result, the result); TimeoutError otherwise."""
+        request_id = f"soak-{uuid.uuid4().hex[:10]}"
+        req = GuidanceRequest(request_id=request_id, visitor_id="visitor", destination=destination)
+        t0 = time.perf_counter()
+        self.pub_request.put(req.to_bytes())
+        first: float | None = None
+        give_up = t0 + timeout_s
+        while (left := give_up - time.perf_counter()) > 0:
+            try:
+                t, event = self.events.get(timeout=min(left, 0.5))
+            except queue.Empty:
+                continue
+            if event.request_id != request_id:
+                continue
+            if isinstance(event, TaskResult):
+                return (None if first is None else first - t0), t - t0, event
+            if first is None:
+                first = t
+            act = {"check_seen": "seen", "ask_to_follow": "yes"}.get(event.act)
+            if act is not None:
+                answer = VisitorAnswer.model_validate({"request_id": request_id, "act": act})
+                self.pub_answer.put(answer.to_bytes())
+        raise TimeoutError(f"no result for {request_id} ({destination}) within {timeout_s:g} s")
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self._token.undeclare()
+
+
+def start(argv: list[str], log_path: Path) -> subprocess.Popen[bytes]:
+    with log_path.open("wb") as out:
+        return subprocess.Popen(
+            [sys.executable, "-m", "guide_agent", *argv],
+            stdout=subprocess.DEVNULL,
+            stderr=out,
+            start_new_session=True,
+        )
+
+
+def stop(proc: subprocess.Popen[bytes]) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=20.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return int(proc.returncode)
+
+
+def tail(path: Path, lines: int = 5) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=10.0, help="how long (default 10)")
+    parser.add_argument("--scenario", default="lab", help="scenario name or folder (default lab)")
+    parser.add_argument(
+        "--destination",
+        action="append",
+        default=None,
+        help="destination to ask for (repeatable; default: all, in turn)",
+    )
+    parser.add_argument("--time-scale", type=float, default=20.0, help="world speed-up (20)")
+    parser.add_argument("--task-timeout-s", type=float, default=120.0, help="wall s per task")
+    parser.add_argument("--startup-s", type=float, default=600.0, help="wait for the processes")
+    parser.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(asctime)s %(name)s: %(message)s",
+    )
+    if not (args.minutes > 0 and 0 < args.time_scale <= 1000 and args.task_timeout_s > 0):
+        print(
+            "soak: error: --minutes, --time-scale and --task-timeout-s must be > 0", file=sys.stderr
+        )
+        return 2
+    try:
+        scenario = load_scenario(args.scenario)
+        destinations = args.destination or [d.name for d in scenario.spec.destinations]
+        for name in destinations:
+            scenario.destination(name)
+    except SvpError as exc:
+        print(f"soak: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    keys = Keys(f"soak{os.getpid()}")
+    scale = ["--time-scale", f"{args.time_scale:g}"]
+    logs = Path(tempfile.mkdtemp(prefix="soak-"))
+    agent = start(
+        ["run", args.scenario, "--robot", keys.robot, "--listen", endpoint, *scale],
+        logs / "agent.log",
+    )
+    sim = start(
+        ["sim", args.scenario, "--robot", keys.robot, "--connect", endpoint, *scale],
+        logs / "sim.log",
+    )
+    session = open_session(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,)))
+    visitor: Visitor | None = None
+    first_s: list[float] = []
+    whole_s: list[float] = []
+    outcomes: Counter[str] = Counter()
+    reasons: Counter[str] = Counter()
+    memory: list[tuple[float, float]] = []
+    sim_memory: list[float] = []
+    timeouts = 0
+    try:
+        print(
+            f"soak: {scenario.name}, {len(destinations)} destination(s), "
+            f"time x{args.time_scale:g}, {args.minutes:g} min; logs in {logs}",
+            flush=True,
+        )
+        t_ready = time.monotonic()
+        for component in (AGENT, SIM):
+            left = args.startup_s - (time.monotonic() - t_ready)
+            if not wait_for_token(session, keys.alive(component), timeout_s=max(left, 1.0)):
+                print(f"soak: error: the {component} never came up", file=sys.stderr)
+                print(tail(logs / f"{component}.log"), file=sys.stderr)
+                return 1
+        print(f"soak: processes up in {time.monotonic() - t_ready:.1f} s", flush=True)
+        visitor = Visitor(session=session, keys=keys)
+        time.sleep(0.5)  # the agent learns of the visitor's subscriptions
+        t0 = time.monotonic()
+        end = t0 + args.minutes * 60.0
+        next_sample = t0
+        next_report = t0 + 60.0
+        i = 0
+        while time.monotonic() < end:
+            if agent.poll() is not None or sim.poll() is not None:
+                print("soak: error: a process exited during the soak", file=sys.stderr)
+                print(tail(logs / "agent.log"), file=sys.stderr)
+                return 1
+            destination = destinations[i % len(destinations)]
+            i += 1
+            try:
+                first, whole, result = visitor.task(destination, args.task_timeout_s)
+            except TimeoutError as exc:
+                timeouts += 1
+                log.warning("%s", exc)
+                continue
+            if first is not None:
+                first_s.append(first)
+            whole_s.append(whole)
+            outcomes[result.outcome] += 1
+            if result.reason:
+                reasons[result.reason[:100]] += 1
+            now = time.monotonic()
+            if now >= next_sample:
+                rss = rss_mb(agent.pid)
+                if rss is not None:
+                    memory.append((now - t0, rss))
+                sim_rss = rss_mb(sim.pid)
+                if sim_rss is not None:
+                    sim_memory.append(sim_rss)
+                next_sample = now + args.sample_s
+            if now >= next_report:
+                rss_now = memory[-1][1] if memory else float("nan")
+                print(
+                    f"soak: {(now - t0) / 60:.1f} min, {sum(outcomes.values())} tasks, "
+                    f"agent RSS {rss_now:.1f} MB",
+                    flush=True,
+                )
+                next_report = now + 60.0
+        elapsed_min = (time.monotonic() - t0) / 60.0
+    finally:
+        if visitor is not None:
+            visitor.close()
+        session.close()
+        rc_agent, rc_sim = stop(agent), stop(sim)
+
+    n = sum(outcomes.values())
+    print(f"\nsoak over {elapsed_min:.1f} min: {n} tasks, {timeouts} without a result")
+    print("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
+    for reason, count in reasons.most_common(5):
+        print(f"  {count} x {reason}")
+    print(f"request -> first utterance: {percentiles(first_s)}")
+    print(f"request -> result (whole task): {percentiles(whole_s)}")
+    if memory:
+        peak = max(m for _, m in memory)
+        print(
+            f"agent RSS: first {memory[0][1]:.1f} MB, peak {peak:.1f} MB, "
+            f"last {memory[-1][1]:.1f} MB, trend {trend_mb_per_h(memory):+.1f} MB/h "
+            f"over {len(memory)} samples"
+        )
+    if sim_memory:
+        print(f"sim RSS: first {sim_memory[0]:.1f} MB, last {sim_memory[-1]:.1f} MB")
+    print(f"agent exit status {rc_agent}, sim exit status {rc_sim} (SIGTERM)")
+    return 0 if timeouts == 0 and rc_agent == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
