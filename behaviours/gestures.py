@@ -11,7 +11,7 @@ import uuid
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
-from guide_agent.messages import PointGesture
+from guide_agent.messages import GestureCancel, PointGesture
 from svp.errors import ScenarioError
 
 log = logging.getLogger(__name__)
@@ -25,7 +25,7 @@ GESTURE_MARGIN_S = 5.0
 class PointAt(TaskBehaviour):
     """Point at the blackboard's ``landmark`` (its bounding-box centre, paper Fig. 2) and wait
     until the gesture peer reports ``succeeded`` (after ``hold_s``). Fails on ``aborted`` or when
-    nothing is reported within ``hold_s + margin_s``."""
+    nothing is reported within ``hold_s + margin_s``; pre-empted, it publishes a GestureCancel."""
 
     def __init__(
         self,
@@ -83,7 +83,10 @@ class PointAt(TaskBehaviour):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.was_running(new_status):
-            # The gesture protocol has no cancel message: the arm drops after hold_s anyway.
-            log.info("pointing %s pre-empted", self.gesture_id)
+        if self.was_running(new_status) and self.gesture_id is not None:
+            # pre-empted (a peer died, the agent stops): drop the arm now, not after hold_s
+            self.ctx.bus.put(
+                self.ctx.bus.keys.gesture_cancel, GestureCancel(gesture_id=self.gesture_id)
+            )
+            log.info("pointing %s pre-empted: gesture canceled", self.gesture_id)
         self.gesture_id = None

@@ -198,6 +198,7 @@ class Bus:
                 k.nav_goal,
                 k.nav_cancel,
                 k.gesture_point,
+                k.gesture_cancel,
             )
             pub = self.session.declare_publisher(
                 key,

@@ -79,6 +79,7 @@ def _schema(_: argparse.Namespace) -> int:
         messages.NavCancel,
         messages.NavState,
         messages.PointGesture,
+        messages.GestureCancel,
         messages.GestureState,
         messages.PlanRequest,
         messages.PlanResult,

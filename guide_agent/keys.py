@@ -76,6 +76,10 @@ class Keys:
         return f"{self.prefix}/gesture/point"
 
     @property
+    def gesture_cancel(self) -> str:
+        return f"{self.prefix}/gesture/cancel"
+
+    @property
     def gesture_state(self) -> str:
         return f"{self.prefix}/gesture/state"
 

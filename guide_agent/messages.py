@@ -159,6 +159,12 @@ class PointGesture(Message):
 GestureStatusLiteral = Literal["active", "succeeded", "aborted"]
 
 
+class GestureCancel(Message):
+    """agent -> gestures: drop the arm now (the gesture then ends ``aborted``, "canceled")."""
+
+    gesture_id: str = _ID
+
+
 class GestureState(Message):
     """gestures -> agent: progress of a gesture."""
 
@@ -169,6 +175,7 @@ class GestureState(Message):
 
 __all__ = [
     "AnswerAct",
+    "GestureCancel",
     "GestureState",
     "GuidanceRequest",
     "HumanState",

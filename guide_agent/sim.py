@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from guide_agent.keys import SIM, Keys
 from guide_agent.messages import (
+    GestureCancel,
     GestureState,
     GuidanceRequest,
     HumanState,
@@ -291,6 +292,7 @@ class World:
             k.nav_goal,
             k.nav_cancel,
             k.gesture_point,
+            k.gesture_cancel,
             k.dialogue_say,
             k.dialogue_request,
             k.task_result,
@@ -405,6 +407,10 @@ class World:
             gesture = decode(PointGesture, payload, key=key)
             if gesture is not None:
                 self._on_point(gesture)
+        elif key == k.gesture_cancel:
+            cancel_gesture = decode(GestureCancel, payload, key=key)
+            if cancel_gesture is not None:
+                self._on_gesture_cancel(cancel_gesture)
         elif key == k.dialogue_say:
             utterance = decode(Utterance, payload, key=key)
             if utterance is not None:
@@ -554,6 +560,18 @@ class World:
         log.info("pointing at %s for %.1f s", gesture.landmark, gesture.hold_s)
         self._publish(
             self._pub_gesture, GestureState(gesture_id=gesture.gesture_id, status="active")
+        )
+
+    def _on_gesture_cancel(self, cancel: GestureCancel) -> None:
+        """The arm drops at once: the gesture ends ``aborted`` with the detail "canceled"."""
+        if self._gesture is None or self._gesture.gesture_id != cancel.gesture_id:
+            log.info("gesture cancel for %s ignored: not the current gesture", cancel.gesture_id)
+            return
+        self._gesture = None
+        log.info("pointing %s canceled", cancel.gesture_id)
+        self._publish(
+            self._pub_gesture,
+            GestureState(gesture_id=cancel.gesture_id, status="aborted", detail="canceled"),
         )
 
     def _on_utterance(self, utterance: Utterance) -> None:

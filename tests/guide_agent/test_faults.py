@@ -215,6 +215,36 @@ def test_dialogue_dying_mid_task_ends_it_cleanly_with_the_robot_back_at_base(
     assert acts(d)[-1] != "farewell"  # no pretending it went well
 
 
+def test_dialogue_dying_while_pointing_drops_the_arm_at_once(
+    system: Callable[..., System],
+) -> None:
+    s = system(**NO_SILENCE, point_hold_s=60.0)  # the arm would stay up for 3 s of wall time
+    d = s.ask(["hall"])
+    assert s.recorder.wait_for(lambda rec: bool(rec.on("gesture/point")))
+    gesture_id = s.recorder.on("gesture/point")[-1]["gesture_id"]
+    d.stop()
+    d.session.close()
+    assert s.recorder.wait_for(
+        lambda rec: any(
+            g["gesture_id"] == gesture_id and g["status"] == "aborted"
+            for g in rec.on("gesture/state")
+        )
+    )
+    assert [c["gesture_id"] for c in s.recorder.on("gesture/cancel")] == [gesture_id]
+    (aborted,) = [
+        g
+        for g in s.recorder.on("gesture/state")
+        if g["gesture_id"] == gesture_id and g["status"] == "aborted"
+    ]
+    assert aborted["detail"] == "canceled"
+    assert s.recorder.wait_for(lambda rec: bool(rec.on("task/result")))
+    (result,) = s.recorder.on("task/result")
+    assert (result["outcome"], result["reason"]) == (
+        "failed",
+        "the dialogue died (liveliness token withdrawn)",
+    )
+
+
 class RaisingPlanner(Planner):
     """The real planner whose first ``plan`` call raises (a bug deep in the planner)."""
 
