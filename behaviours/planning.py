@@ -46,7 +46,7 @@ class PlanWorkers(Executor):
     def __init__(self, *, name: str, max_abandoned: int = MAX_ABANDONED_PLANS) -> None:
         self.name = name
         self.max_abandoned = max_abandoned
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # done callbacks may run inside submit
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
         self._current: Future[object] | None = None
         self._abandoned: list[Future[object]] = []
@@ -56,7 +56,14 @@ class PlanWorkers(Executor):
         with self._lock:
             future = self._executor.submit(fn, *args, **kwargs)
             self._current = future  # type: ignore[assignment]
+            future.add_done_callback(self._forget)
             return future
+
+    def _forget(self, future: Future[T]) -> None:
+        """A finished call is not kept (its result may hold on to what its caller holds)."""
+        with self._lock:
+            if future is self._current:
+                self._current = None
 
     def abandon(self, future: Future[T]) -> None:
         """``future`` overran: let it run out on its own thread; new calls get a new thread."""

@@ -28,6 +28,7 @@ import time
 import uuid
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FuturesTimeout
 from pathlib import Path
 from types import FrameType
 
@@ -137,6 +138,7 @@ class GuideAgent:
         self._wake = threading.Event()  # a request, an answer or a peer change: tick now
         self.peers = PeerWatch(session=session, keys=keys, on_change=self._wake.set)
         self._query_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="svp-query")
+        self._query_planner = PlanWorkers(name="svp-query-plan")
         self._pending_queries = 0
         self._pending_lock = threading.Lock()
         self._namespace = f"/guide_agent_{uuid.uuid4().hex[:8]}"
@@ -228,6 +230,7 @@ class GuideAgent:
         self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
         self._query_executor.shutdown(wait=False, cancel_futures=True)
+        self._query_planner.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
 
     def __enter__(self) -> GuideAgent:
@@ -465,21 +468,41 @@ class GuideAgent:
         return served
 
     def _serve_query(self, query: zenoh.Query, request: PlanRequest) -> None:
+        """Query worker: queries are planned in turn, each at most ``plan_timeout_s``; an
+        overrunning call is abandoned so the queries behind it are not held up."""
+        timeout_s = self.config.plan_timeout_s
         try:
-            result = self.planner.plan(request)
-        except (SvpError, ValueError) as exc:
-            why = one_line(str(exc))
-            query.reply_err(f"bad request: {why}")
-            log.warning("svp/plan: refused a request: %s", why)
-        except Exception as exc:  # a planner bug answers this query, never kills the agent
-            log.error("svp/plan: planner failed: %s", one_line(f"{type(exc).__name__}: {exc}"))
-            query.reply_err(one_line(f"planner failed: {type(exc).__name__}: {exc}"))
-        else:
-            query.reply(
-                self.keys.svp_plan,
-                result.model_dump_json().encode(),
-                encoding=zenoh.Encoding.APPLICATION_JSON,
-            )
+            if self._query_planner.stuck():
+                why = f"the planner is stuck ({self._query_planner.running()} calls never returned)"
+                query.reply_err(why)
+                log.warning("svp/plan: %s", why)
+                return
+            future = self._query_planner.submit(self.planner.plan, request)
+            try:
+                # not future.result(): re-raising here would tie this frame (and the query,
+                # which Zenoh only finalises once dropped) to the future's exception
+                exc = future.exception(timeout=timeout_s)
+            except FuturesTimeout:
+                self._query_planner.abandon(future)
+                why = f"the planner took longer than {timeout_s:g} s"
+                query.reply_err(why)
+                log.warning("svp/plan: %s", why)
+                return
+            if isinstance(exc, SvpError | ValueError):
+                why = one_line(str(exc))
+                query.reply_err(f"bad request: {why}")
+                log.warning("svp/plan: refused a request: %s", why)
+            elif exc is not None:  # a planner bug answers this query, never kills the agent
+                why = one_line(f"{type(exc).__name__}: {exc}")
+                log.error("svp/plan: planner failed: %s", why)
+                query.reply_err(f"planner failed: {why}")
+            else:
+                query.reply(
+                    self.keys.svp_plan,
+                    future.result().model_dump_json().encode(),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                )
+            del exc, future
         finally:
             with self._pending_lock:
                 self._pending_queries -= 1

@@ -26,7 +26,7 @@ from svp.models import PlanRequest, PlanResult, Point2
 from svp.planner import Planner
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, Net, Recorder, shared_desk
-from tests.guide_agent.test_agent import TIME_SCALE, System, acts, near
+from tests.guide_agent.test_agent import TIME_SCALE, System, acts, agent_alive, near
 
 #: Silence is never what ends a task here (1000 world s = 50 wall s at x20).
 NO_SILENCE = {"perception_lost_s": 1000.0}
@@ -305,5 +305,28 @@ def test_hanging_planner_times_out_and_the_next_task_plans_on_a_fresh_worker(
         assert served.outcome == "succeeded"
         assert planner.hanging.is_set() and not planner.release.is_set()  # still stuck
         assert near(s.robot_xy(), BASE_XY)
+    finally:
+        planner.release.set()
+
+
+def test_hanging_planner_behind_svp_plan_answers_a_timeout_then_serves_the_next_query(
+    system: Callable[..., System], desk: Desk
+) -> None:
+    planner = HangingPlanner(desk.scenario, cache_dir=desk.planner.cache_dir)
+    s = system(planner=planner, plan_timeout_s=0.5)
+    client = s.net.peer()
+    assert s._wait(lambda: agent_alive(client, s.keys))
+    payload = (
+        desk.planner.request_for("hall", guide_xy=BASE_XY, visitor_xy=VISITOR_XY)
+        .model_dump_json()
+        .encode()
+    )
+    try:
+        (first,) = list(client.get(s.keys.svp_plan, payload=payload, timeout=20.0))
+        assert first.err is not None
+        assert first.err.payload.to_string() == "the planner took longer than 0.5 s"
+        (second,) = list(client.get(s.keys.svp_plan, payload=payload, timeout=20.0))
+        assert second.ok is not None, second.err.payload.to_string() if second.err else ""
+        assert planner.hanging.is_set() and not planner.release.is_set()  # still stuck
     finally:
         planner.release.set()
