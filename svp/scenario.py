@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
+import json
 import logging
 import tomllib
 from dataclasses import dataclass, field
@@ -201,10 +202,20 @@ class Scenario:
 
     @cached_property
     def content_hash(self) -> str:
-        """Hash of the mesh file and the scenario spec: the key of every cache built from them."""
+        """Hash of what the grids are made of: the mesh file, its frame and the landmarks.
+
+        Destinations, routes, texts and presets are left out on purpose: editing a route text
+        must not throw away minutes of visibility precompute. The grid parameters (resolution,
+        eye heights, ...) are part of the cache key beside this hash.
+        """
         h = hashlib.sha256()
         h.update(self.mesh_path.read_bytes())
-        h.update(self.spec.model_dump_json().encode())
+        geometry = {
+            "up": self.spec.up,
+            "floor_z": self.spec.floor_z,
+            "landmarks": [ls.model_dump() for ls in self.spec.landmarks],
+        }
+        h.update(json.dumps(geometry, sort_keys=True).encode())
         return h.hexdigest()
 
     @property

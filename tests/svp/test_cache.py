@@ -184,3 +184,26 @@ def test_a_lazy_backend_is_imported_on_demand(
     build(scenario, tmp_path / "cache", backend="ray")
     assert len(list((tmp_path / "cache").iterdir())) == 2
     assert cache_module._LAZY_BACKENDS["render"] == "svp.render"
+
+
+def test_route_edits_keep_the_grids_landmark_edits_rebuild(
+    tmp_path: Path, counting: CountingBackend
+) -> None:
+    cache = tmp_path / "cache"
+    root = small_scene(tmp_path)
+    toml = root / "scenario.toml"
+    build(load_scenario(root), cache)
+    # a new destination and its route text: nothing the grids are made of
+    toml.write_text(
+        toml.read_text()
+        + '\n[[destinations]]\nname = "desk"\nposition = [1.0, 1.0]\n'
+        + '[[destinations.routes]]\nlandmark = "sign_a"\nroute_duration_s = 3.0\n'
+        + 'text = "It is just there."\n'
+    )
+    build(load_scenario(root), cache)
+    assert len(counting.calls) == 1
+    # the same landmark now also takes in the wall: its visibility changes
+    toml.write_text(toml.read_text().replace('nodes = ["SignA"]', 'nodes = ["SignA", "Wall"]'))
+    assert load_scenario(root).landmark("sign_a").mesh.bounds[0][0] < 3.5
+    build(load_scenario(root), cache)
+    assert len(counting.calls) == 2
