@@ -311,6 +311,12 @@ def main(argv: list[str] | None = None) -> int:
             f"last {memory[-1][1]:.1f} MB, trend {trend_mb_per_h(memory):+.1f} MB/h "
             f"over {len(memory)} samples"
         )
+        warm_from_s = min(60.0, memory[-1][0] / 2.0)
+        warm = [(t, m) for t, m in memory if t >= warm_from_s]
+        print(
+            f"agent RSS trend after the first {warm_from_s:.0f} s: "
+            f"{trend_mb_per_h(warm):+.1f} MB/h over {len(warm)} samples"
+        )
     if sim_memory:
         print(f"sim RSS: first {sim_memory[0]:.1f} MB, last {sim_memory[-1]:.1f} MB")
     print(f"agent exit status {rc_agent}, sim exit status {rc_sim} (SIGTERM)")
