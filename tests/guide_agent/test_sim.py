@@ -107,10 +107,14 @@ def test_goal_off_the_grid_or_unreachable_is_aborted_with_a_reason(
 ) -> None:
     sender, worlds = world_factory
     world = start_world(zenoh_net, keys, hall, worlds)
+    # each abort is published once: be sure the recorder already hears the world's states
+    assert recorder.wait_for(lambda _: bool(recorder.on("nav/state")))
     sender.put(keys.nav_goal, NavGoal(goal_id="wall", x=2.0, y=-3.0))  # inside the partition
     sender.put(keys.nav_goal, NavGoal(goal_id="away", x=40.0, y=0.0))  # off the map
     sender.put(keys.nav_goal, NavGoal(goal_id="pen", x=9.05, y=3.05))  # free, but walled in
-    assert recorder.wait_for(lambda _: bool(nav_states(recorder, "pen")))
+    assert recorder.wait_for(
+        lambda _: all(nav_states(recorder, g) for g in ("wall", "away", "pen"))
+    )
     for gid in ("wall", "away"):
         state = nav_states(recorder, gid)[0]
         assert state["status"] == "aborted"
