@@ -22,7 +22,7 @@ from py_trees.common import Status
 from behaviours.base import TaskBehaviour, TaskContext
 from behaviours.navigation import navigation_silent
 from behaviours.perception import PERCEPTION_LOST_S, visitor_age_s
-from guide_agent.messages import GuidanceRequest, HumanState
+from guide_agent.messages import GuidanceRequest, HumanState, TaskPlan
 from svp.errors import SvpError
 from svp.models import PlanRequest, PlanResult, VisitorModel
 
@@ -124,6 +124,7 @@ class PlanPlacement(TaskBehaviour):
         self.timeout_s = timeout_s
         self.lost_s = lost_s
         self._future: Future[PlanResult] | None = None
+        self._plan_request: PlanRequest | None = None
         self._deadline = 0.0
         self._error: str | None = None
 
@@ -139,6 +140,7 @@ class PlanPlacement(TaskBehaviour):
             self._error = f"the planner is stuck ({workers.running()} earlier calls never returned)"
             return
         self._deadline = self.ctx.now() + self.timeout_s
+        self._plan_request = plan_request
         self._future = workers.submit(self.ctx.planner.plan, plan_request)
         self.feedback_message = "planning"
         log.info(
@@ -192,6 +194,7 @@ class PlanPlacement(TaskBehaviour):
             return self.fail(
                 f"the planner failed: {str(exc).splitlines()[0] or type(exc).__name__}"
             )
+        self._publish_plan(result)
         if result.status != "ok" or result.guide is None or result.visitor is None:
             return self.fail(f"no placement found: {result.reason or 'no solution'}")
         if not all(math.isfinite(v) for v in (result.guide.x, result.guide.y)):
@@ -206,6 +209,14 @@ class PlanPlacement(TaskBehaviour):
         )
         log.info("plan: %s", self.feedback_message)
         return Status.SUCCESS
+
+    def _publish_plan(self, result: PlanResult) -> None:
+        """Every plan goes out on task/plan: what was asked, what was decided, at what cost."""
+        request: GuidanceRequest = self.bb.get("request")
+        if self._plan_request is None:
+            return
+        plan = TaskPlan(request_id=request.request_id, request=self._plan_request, result=result)
+        self.ctx.bus.put(self.ctx.bus.keys.task_plan, plan)
 
     def _abandon(self) -> None:
         """Drop the current call; a computing one is abandoned so it cannot delay the next."""

@@ -75,6 +75,7 @@ def _schema(_: argparse.Namespace) -> int:
         messages.HumanState,
         messages.TaskStatus,
         messages.TaskResult,
+        messages.TaskPlan,
         messages.NavGoal,
         messages.NavCancel,
         messages.NavState,

@@ -11,7 +11,6 @@ children: SIGINT first, SIGKILL after a grace period.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import os
@@ -41,6 +40,7 @@ from guide_agent.messages import (
     NavState,
     PlanResult,
     PointGesture,
+    TaskPlan,
     TaskResult,
     TaskStatus,
     Utterance,
@@ -85,6 +85,7 @@ class Timeline:
     started_at: float = field(default_factory=time.monotonic)
     results: list[TaskResult] = field(default_factory=list)
     requests: dict[str, GuidanceRequest] = field(default_factory=dict)
+    plans: list[TaskPlan] = field(default_factory=list)
     robot_xy: tuple[float, float] | None = None
     visitor: HumanState | None = None
     _nav: tuple[str | None, str | None] = (None, None)
@@ -133,6 +134,10 @@ class Timeline:
             if res.reason:
                 parts.append(f"reason: {res.reason}")
             return [", ".join(parts)]
+        if key == "task/plan":
+            plan = TaskPlan.model_validate_json(payload)
+            self.plans.append(plan)
+            return [describe_plan(plan.result)]
         if key == "nav/goal":
             g = NavGoal.model_validate_json(payload)
             return [f"robot drives to {_xy(g.x, g.y)} [goal {g.goal_id}]"]
@@ -172,17 +177,18 @@ class Timeline:
             return [f"visitor {verb} {_xy(*at)}"]
         return []
 
-    def describe_plan(self, result: PlanResult) -> str:
-        if result.status != "ok":
-            return f"{self.stamp()}  plan (svp/plan): no solution: {result.reason}"
-        assert result.guide is not None and result.visitor is not None
-        return (
-            f"{self.stamp()}  plan (svp/plan): landmark {result.landmark}, cost "
-            f"{result.cost:.1f}, guiding {'yes' if result.guiding else 'no'}, robot -> "
-            f"{_xy(result.guide.x, result.guide.y)}, visitor -> "
-            f"{_xy(result.visitor.x, result.visitor.y)}, "
-            f"{result.states_explored} states in {result.planning_time_s * 1000:.0f} ms"
-        )
+
+def describe_plan(result: PlanResult) -> str:
+    if result.status != "ok":
+        return f"plan: no solution: {result.reason}"
+    assert result.guide is not None and result.visitor is not None
+    route = f" (route {result.route})" if result.route else ""
+    return (
+        f"plan: landmark {result.landmark}{route}, cost {result.cost:.1f}, guiding "
+        f"{'yes' if result.guiding else 'no'}, robot -> {_xy(result.guide.x, result.guide.y)}, "
+        f"visitor -> {_xy(result.visitor.x, result.visitor.y)}, "
+        f"{result.states_explored} states in {result.planning_time_s * 1000:.0f} ms"
+    )
 
 
 def free_port() -> int:
@@ -238,9 +244,6 @@ class Demo:
         self.log_dir = Path(tempfile.mkdtemp(prefix="guide-demo-"))
         self._inbox: queue.SimpleQueue[tuple[str, bytes, float]] = queue.SimpleQueue()
         self.session: zenoh.Session | None = None
-        self._planner: Any = None
-        self._plans: list[tuple[Any, PlanResult]] = []  # (PlanRequest, PlanResult) per task
-        self._plans_lock = threading.Lock()
 
     def say(self, line: str) -> None:
         print(line, file=self.out, flush=True)
@@ -407,7 +410,6 @@ class Demo:
                 dialogue += ["--answer", answer]
             self.spawn("dialogue", dialogue)
             deadline = time.monotonic() + a.timeout_s
-            planned: set[str] = set()
             while len(timeline.results) < len(destinations):
                 if stopped.is_set():
                     self.say("interrupted")
@@ -427,9 +429,8 @@ class Demo:
                     continue
                 for line in timeline.feed(key, payload, now=t):
                     self.say(line)
-                self._maybe_query_plan(key, payload, timeline, scenario, model, planned)
             ok = all(r.outcome == "succeeded" for r in timeline.results)
-            self._write_pictures(scenario)
+            self._write_pictures(scenario, timeline.plans)
             self.say(
                 f"{timeline.stamp()}  {'task succeeded' if ok else 'task did not succeed'} "
                 f"({', '.join(r.outcome for r in timeline.results)})"
@@ -440,23 +441,21 @@ class Demo:
                 self.say(f"logs kept in {self.log_dir}")
             return 0 if ok else 1
 
-    def _write_pictures(self, scenario: Scenario) -> None:
-        """Pictures of each task's plan (top-down plan, both agents' views), paths printed."""
-        if self.args.no_pictures:
+    def _write_pictures(self, scenario: Scenario, plans: list[TaskPlan]) -> None:
+        """Pictures of every plan the agent made (top-down plan, both agents' views)."""
+        if self.args.no_pictures or not plans:
             return
         from svp.pictures import write_plan_pictures
 
-        with self._plans_lock:
-            plans = list(self._plans)
         root = self.args.pictures_dir or Path(tempfile.mkdtemp(prefix="guide-demo-pictures-"))
-        for i, (plan_request, result) in enumerate(plans, start=1):
-            out_dir = Path(root) / f"task-{i}"
+        for i, plan in enumerate(plans, start=1):
+            out_dir = Path(root) / f"plan-{i}"
             try:
-                paths = write_plan_pictures(scenario, plan_request, result, out_dir)
+                paths = write_plan_pictures(scenario, plan.request, plan.result, out_dir)
             except Exception as exc:  # pictures are a nicety: report, never fail the demo
-                self.say(f"pictures of task {i} not written: {str(exc).splitlines()[0]}")
+                self.say(f"pictures of plan {i} not written: {str(exc).splitlines()[0]}")
                 continue
-            self.say(f"pictures of task {i}: {', '.join(str(p) for p in paths)}")
+            self.say(f"pictures of plan {i} [{plan.request_id}]: {', '.join(map(str, paths))}")
 
     def _drain(self, timeline: Timeline) -> None:
         while True:
@@ -466,63 +465,6 @@ class Demo:
                 return
             for line in timeline.feed(key, payload, now=t):
                 self.say(line)
-
-    def _maybe_query_plan(
-        self,
-        key: str,
-        payload: bytes,
-        timeline: Timeline,
-        scenario: Scenario,
-        model: VisitorModel,
-        planned: set[str],
-    ) -> None:
-        """At a request's first planning phase, ask the agent's svp/plan queryable the same
-        question from where both stand, to show the plan's landmark and cost."""
-        if key != self.keys.task_status:
-            return
-        try:
-            status = json.loads(payload)
-        except ValueError:
-            return
-        request_id = status.get("request_id")
-        if status.get("phase") != "planning" or not request_id or request_id in planned:
-            return
-        planned.add(request_id)
-        request = timeline.requests.get(request_id)
-        if request is None or timeline.robot_xy is None or timeline.visitor is None:
-            return
-        from svp.planner import Planner
-
-        if self._planner is None:
-            self._planner = Planner(scenario, workers=1)  # only builds requests here
-        plan_request = self._planner.request_for(
-            request.destination,
-            guide_xy=timeline.robot_xy,
-            visitor_xy=(timeline.visitor.x, timeline.visitor.y),
-            visitor_model=model,
-        )
-        threading.Thread(
-            target=self._query_plan, args=(timeline, plan_request), daemon=True
-        ).start()
-
-    def _query_plan(self, timeline: Timeline, plan_request: Any) -> None:
-        try:
-            assert self.session is not None
-            replies = self.session.get(
-                self.keys.svp_plan, payload=plan_request.model_dump_json(), timeout=30.0
-            )
-            for reply in replies:
-                if reply.ok is not None:
-                    result = PlanResult.model_validate_json(reply.ok.payload.to_bytes())
-                    self.say(timeline.describe_plan(result))
-                    with self._plans_lock:
-                        self._plans.append((plan_request, result))
-                elif reply.err is not None:
-                    self.say(
-                        f"{timeline.stamp()}  plan query failed: {reply.err.payload.to_string()}"
-                    )
-        except Exception as exc:  # a demo nicety: never let it end the demo
-            log.info("plan query failed: %s", exc)
 
 
 class _stop_on_signals:  # noqa: N801  (a context manager used like a function)

@@ -48,6 +48,10 @@ class Keys:
         return f"{self.prefix}/task/result"
 
     @property
+    def task_plan(self) -> str:
+        return f"{self.prefix}/task/plan"
+
+    @property
     def svp_plan(self) -> str:
         return f"{self.prefix}/svp/plan"
 

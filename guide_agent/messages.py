@@ -112,6 +112,15 @@ class TaskResult(Message):
     visitor: Pose2 | None = None
 
 
+class TaskPlan(Message):
+    """agent -> anyone: each plan the supervisor made for a task (first plan and re-plans), so
+    a person or a logger can see, and draw, what was decided and why (cost terms included)."""
+
+    request_id: str = _ID
+    request: PlanRequest
+    result: PlanResult
+
+
 # --- navigation and gestures (this project's keys) -----------------------------------------
 
 
@@ -188,6 +197,7 @@ __all__ = [
     "PlanRequest",
     "PlanResult",
     "PointGesture",
+    "TaskPlan",
     "TaskResult",
     "TaskStatus",
     "Utterance",

@@ -54,7 +54,7 @@ def test_demo_guides_points_and_exits_0(hall: Hall, tmp_path: Path) -> None:
     assert "asking for exit" in out, "the default destination is one that needs guiding"
     for expected in (
         "phase planning",
-        "plan (svp/plan): landmark east_sign",
+        "plan: landmark east_sign",
         "robot [ask_to_follow]",
         "visitor walks from (0.75, 0.00)",
         "robot points at east_sign",
@@ -72,8 +72,8 @@ def test_demo_guides_points_and_exits_0(hall: Hall, tmp_path: Path) -> None:
     assert order == sorted(order)
     assert processes_with(f"--robot {robot}") == []
     # the task's plan is drawn, and the demo says where
-    plan_png = pictures / "task-1" / "plan.png"
-    assert f"pictures of task 1: {plan_png}" in out
+    plan_png = pictures / "plan-1" / "plan.png"
+    assert "pictures of plan 1 [" in out and str(plan_png) in out
     assert plan_png.read_bytes().startswith(b"\x89PNG") and plan_png.stat().st_size > 20_000
 
 

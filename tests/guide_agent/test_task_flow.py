@@ -149,6 +149,11 @@ def test_guiding_round_the_partition(in_hall: Callable[..., TaskSystem]) -> None
     assert dist(visitor, result.visitor) < ARRIVED_M, "visitor at its placement when pointing"
     assert dist(visitor, {"x": 0.75, "y": 0.0}) > 1.0, "the visitor did come along"
     assert_back_at_base(system)
+    # what was decided is on task/plan: the request asked and the plan that was followed
+    [plan] = [p for p in system.recorder.on("task/plan") if p["request_id"] == result.request_id]
+    assert plan["result"]["landmark"] == "east_sign" and plan["result"]["guiding"] is True
+    assert dist(plan["result"]["visitor"], result.visitor) < 1e-6
+    assert dist(plan["request"]["visitor"], {"x": 0.75, "y": 0.0}) < 0.3, "planned from the start"
 
 
 def test_not_seen_then_seen_after_pointing_again(in_hall: Callable[..., TaskSystem]) -> None:
