@@ -8,6 +8,7 @@ from __future__ import annotations
 import datetime
 import ipaddress
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +53,15 @@ def test_a_whole_task_stays_under_the_robots_own_key_prefix(desk: Desk) -> None:
                 seen.append(str(sample.key_expr))
 
         sub = spy.declare_subscriber("**", on_any)
+        # the spy's subscription must reach the peers before the task starts, or it misses the
+        # first messages: the world's periodic states prove the routes are in place (the
+        # dialogue's session is opened by serve(), so its first request may still be missed)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            with lock:
+                if any(k.endswith("/nav/state") for k in seen):
+                    break
+            time.sleep(0.05)
         d = s.serve(["office"])  # guiding, pointing, route: every kind of message
         assert [r.outcome for r in d.results] == ["succeeded"]
         replies = list(spy.get(f"{s.keys.prefix}/svp/plan", payload=b"{}", timeout=5.0))
@@ -61,9 +71,7 @@ def test_a_whole_task_stays_under_the_robots_own_key_prefix(desk: Desk) -> None:
         with lock:
             keys = set(seen)
         prefix = f"{s.keys.prefix}/"
-        assert {"dialogue/request", "dialogue/say", "nav/goal", "task/result"} <= {
-            k[len(prefix) :] for k in keys
-        }
+        assert {"dialogue/say", "nav/goal", "task/result"} <= {k[len(prefix) :] for k in keys}
         assert all(k.startswith(prefix) for k in keys), sorted(k for k in keys if prefix not in k)
         assert sorted(tokens) == sorted(f"{prefix}alive/{c}" for c in ("agent", "dialogue", "sim"))
     finally:
