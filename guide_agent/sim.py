@@ -22,6 +22,7 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import FrameType
 from typing import Any, Literal
@@ -273,6 +274,7 @@ class World:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._handles: list[Any] = []
+        self._dispatch: dict[str, tuple[type[BaseModel], Callable[[Any], None]]] = {}
         self._pub_human: zenoh.Publisher | None = None
         self._pub_nav: zenoh.Publisher | None = None
         self._pub_gesture: zenoh.Publisher | None = None
@@ -288,15 +290,8 @@ class World:
         self._pub_human = self.session.declare_publisher(k.human(self.config.visitor_id))
         self._pub_nav = self.session.declare_publisher(k.nav_state)
         self._pub_gesture = self.session.declare_publisher(k.gesture_state)
-        for key in (
-            k.nav_goal,
-            k.nav_cancel,
-            k.gesture_point,
-            k.gesture_cancel,
-            k.dialogue_say,
-            k.dialogue_request,
-            k.task_result,
-        ):
+        self._dispatch = self._handlers()
+        for key in self._dispatch:
             self._handles.append(self.session.declare_subscriber(key, self._on_sample))
         self._handles.append(self.session.liveliness().declare_token(k.alive(SIM)))
         self._thread = threading.Thread(target=self._loop, name="sim-world", daemon=True)
@@ -392,37 +387,28 @@ class World:
             except Exception:  # the world must keep running whatever happens
                 log.exception("sim step failed")
 
-    def _handle(self, key: str, payload: bytes) -> None:
+    def _handlers(self) -> dict[str, tuple[type[BaseModel], Callable[[Any], None]]]:
+        """What the world listens to: key -> (message model, handler)."""
         k = self.keys
+        return {
+            k.nav_goal: (NavGoal, self._on_nav_goal),
+            k.nav_cancel: (NavCancel, self._on_nav_cancel),
+            k.gesture_point: (PointGesture, self._on_point),
+            k.gesture_cancel: (GestureCancel, self._on_gesture_cancel),
+            k.dialogue_say: (Utterance, self._on_utterance),
+            k.dialogue_request: (GuidanceRequest, self._on_request),
+            k.task_result: (TaskResult, self._on_task_result),
+        }
+
+    def _handle(self, key: str, payload: bytes) -> None:
         log.debug("got %d bytes on %s", len(payload), key)
-        if key == k.nav_goal:
-            goal = decode(NavGoal, payload, key=key)
-            if goal is not None:
-                self._on_nav_goal(goal)
-        elif key == k.nav_cancel:
-            cancel = decode(NavCancel, payload, key=key)
-            if cancel is not None:
-                self._on_nav_cancel(cancel)
-        elif key == k.gesture_point:
-            gesture = decode(PointGesture, payload, key=key)
-            if gesture is not None:
-                self._on_point(gesture)
-        elif key == k.gesture_cancel:
-            cancel_gesture = decode(GestureCancel, payload, key=key)
-            if cancel_gesture is not None:
-                self._on_gesture_cancel(cancel_gesture)
-        elif key == k.dialogue_say:
-            utterance = decode(Utterance, payload, key=key)
-            if utterance is not None:
-                self._on_utterance(utterance)
-        elif key == k.dialogue_request:
-            request = decode(GuidanceRequest, payload, key=key)
-            if request is not None and request.visitor_id == self.config.visitor_id:
-                self._on_request(request)
-        elif key == k.task_result:
-            result = decode(TaskResult, payload, key=key)
-            if result is not None:
-                self._on_task_result(result)
+        entry = self._dispatch.get(key)
+        if entry is None:
+            return
+        model, handler = entry
+        message = decode(model, payload, key=key)
+        if message is not None:
+            handler(message)
 
     def _publish(self, pub: zenoh.Publisher | None, message: Any) -> None:
         if pub is None:
@@ -624,6 +610,8 @@ class World:
         log.info("visitor walks off toward %s", self._destination)
 
     def _on_request(self, request: GuidanceRequest) -> None:
+        if request.visitor_id != self.config.visitor_id:
+            return  # another visitor's request: this one keeps doing what it does
         self._destination = request.destination
         self._request_id = request.request_id
         self._follow_spent_s = 0.0
