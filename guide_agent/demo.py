@@ -54,7 +54,7 @@ from guide_agent.sim import (
     visitor_model,
     visitor_start,
 )
-from guide_agent.transport import ZenohOptions, open_session
+from guide_agent.transport import ZenohOptions, free_port, open_session
 from svp.errors import SvpError
 from svp.models import Point2, VisitorModel
 from svp.scenario import Scenario
@@ -189,14 +189,6 @@ def describe_plan(result: PlanResult) -> str:
         f"visitor -> {_xy(result.visitor.x, result.visitor.y)}, "
         f"{result.states_explored} states in {result.planning_time_s * 1000:.0f} ms"
     )
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def choose_destination(scenario: Scenario, *, visitor_model: VisitorModel, visitor_xy: Any) -> str:

@@ -22,7 +22,7 @@ import zenoh
 
 from guide_agent.keys import AGENT, DIALOGUE, Keys
 from guide_agent.messages import AnswerAct, GuidanceRequest, TaskResult, Utterance, VisitorAnswer
-from guide_agent.transport import decode
+from guide_agent.transport import decode, undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -160,12 +160,7 @@ class ScriptedDialogue:
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
-        for handle in reversed(self._handles):
-            try:
-                handle.undeclare()
-            except Exception as exc:
-                log.debug("undeclare failed: %s", exc)
-        self._handles.clear()
+        undeclare_all(self._handles)
 
     def __enter__(self) -> ScriptedDialogue:
         self.start()

@@ -44,7 +44,7 @@ from guide_agent.messages import (
     TaskResult,
     Utterance,
 )
-from guide_agent.transport import DEFAULT_LISTEN, decode
+from guide_agent.transport import DEFAULT_LISTEN, decode, undeclare_all
 from svp.errors import SvpError
 from svp.models import Point2
 from svp.navgrid import NavGrid
@@ -315,12 +315,7 @@ class World:
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
-        for handle in reversed(self._handles):
-            try:
-                handle.undeclare()
-            except Exception as exc:  # a closed session: nothing left to undeclare
-                log.debug("undeclare failed: %s", exc)
-        self._handles.clear()
+        undeclare_all(self._handles)
         for pub in (self._pub_human, self._pub_nav, self._pub_gesture):
             if pub is not None:
                 try:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
@@ -89,3 +90,21 @@ def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
             "dropped malformed %s on %s: %s", model.__name__, one_line(key), one_line(str(exc))
         )
     return None
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nobody uses right now (tests, the demo, benchmarks)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def undeclare_all(handles: list[Any]) -> None:
+    """Undeclare subscribers, queryables and tokens, newest first, and forget them; one that
+    fails (its session already closed) is only logged, so shutdown always completes."""
+    for handle in reversed(handles):
+        try:
+            handle.undeclare()
+        except Exception as exc:  # a closed session: nothing left to undeclare
+            log.debug("undeclare failed: %s", exc)
+    handles.clear()

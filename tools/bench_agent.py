@@ -28,19 +28,11 @@ from guide_agent.agent import AgentConfig, GuideAgent  # noqa: E402
 from guide_agent.keys import AGENT, Keys  # noqa: E402
 from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from guide_agent.sim import World, WorldConfig  # noqa: E402
-from guide_agent.transport import ZenohOptions, decode, open_session  # noqa: E402
+from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from svp.planner import Planner  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402
 
 log = logging.getLogger("bench_agent")
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _stats(values_s: list[float]) -> str:
@@ -124,7 +116,7 @@ def main() -> int:
     print(f"scenario {scenario.name}, destination {destination}, time scale {args.time_scale:g}")
     print(f"grids ready in {time.perf_counter() - t:.2f} s")
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     hub = open_session(ZenohOptions(listen=(endpoint,)))
     peers = [
         open_session(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,)))

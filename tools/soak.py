@@ -16,7 +16,6 @@ import logging
 import os
 import queue
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -33,17 +32,11 @@ import zenoh  # noqa: E402
 from guide_agent.dialogue import wait_for_token  # noqa: E402
 from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
 from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
-from guide_agent.transport import ZenohOptions, decode, open_session  # noqa: E402
+from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from svp.errors import SvpError  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402
 
 log = logging.getLogger("soak")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def rss_mb(pid: int) -> float | None:

@@ -6,7 +6,6 @@ in ``conftest.py``."""
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
 import uuid
@@ -36,16 +35,10 @@ from guide_agent.messages import (
     Utterance,
     VisitorAnswer,
 )
-from guide_agent.transport import ZenohOptions, decode, open_session
+from guide_agent.transport import ZenohOptions, decode, free_port, open_session
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY, desk_scene
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Net:

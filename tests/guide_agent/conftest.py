@@ -9,7 +9,6 @@ route for one another). Every session is closed at teardown.
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -22,7 +21,7 @@ import zenoh
 
 from guide_agent.keys import Keys
 from guide_agent.sim import LEAF_LISTEN
-from guide_agent.transport import ZenohOptions, open_session
+from guide_agent.transport import ZenohOptions, free_port, open_session
 from svp.navgrid import NavGrid
 from svp.scenario import Scenario, load_scenario
 from tests.guide_agent.scenes import make_hall
@@ -31,13 +30,6 @@ from tests.guide_agent.scenes import make_hall
 TEST_RESOLUTION_M = 0.4
 #: Simulated seconds per wall second in tests.
 TEST_TIME_SCALE = 20.0
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class ZenohNet:
