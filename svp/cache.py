@@ -1,15 +1,18 @@
 """On-disk cache of a scenario's navigation and visibility grids.
 
-One npz file per (scenario content, grid parameters): its name carries a hash of the mesh
+One npz file per (scenario content, grid parameters, code): its name carries a hash of the mesh
 bytes and spec (``Scenario.content_hash``), the resolution, eye heights, rays, agent size,
-backend and a format version, so changing any of them builds a new file. Files are written
-through a temporary file and ``os.replace``: two processes never read half a file.
+backend and its settings, a format version and a hash of the source of every module that
+computes the grids, so changing any of them (an edited ray caster included) builds a new file.
+Files are written through a temporary file and ``os.replace``: two processes never read half a
+file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import json
 import logging
 import os
@@ -29,7 +32,10 @@ from svp.visibility import BACKENDS, VisibilityGrid, write_npz_atomic
 log = logging.getLogger(__name__)
 
 #: Bump when the content of a cache file changes meaning.
-CACHE_FORMAT_VERSION = 1
+CACHE_FORMAT_VERSION = 2
+
+#: Modules whose code decides what the grids hold (backend modules are added per backend).
+_GRID_MODULES = ("svp.scenario", "svp.navgrid", "svp.raycast", "svp.visibility")
 
 #: Grid parameters not in the scenario's [grid] table (documented defaults).
 AGENT_RADIUS_M = 0.3
@@ -72,6 +78,39 @@ def _backend(name: str) -> object:
         ) from None
 
 
+def grid_code_version(backend: str) -> str:
+    """Hash of the source of the modules that compute the grids with ``backend``: changed
+    code never reuses grids an older version built."""
+    modules = list(_GRID_MODULES)
+    if backend in _LAZY_BACKENDS:
+        modules.append(_LAZY_BACKENDS[backend])
+    h = hashlib.sha256()
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        origin = None if spec is None else spec.origin
+        if origin is None:
+            raise RuntimeError(f"cannot find the source of {name}")
+        h.update(name.encode())
+        h.update(Path(origin).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def backend_settings(backend: str) -> dict[str, object]:
+    """The settings of a backend that change its grids but are not arguments (render: cube
+    face size, refinement, clipping)."""
+    if backend != "render":
+        return {}
+    from svp import render
+
+    return {
+        "face_px": render.DEFAULT_FACE_PX,
+        "znear_m": render.ZNEAR_M,
+        "refine_below_px": render.REFINE_BELOW_PX,
+        "refine_above_sr": render.REFINE_ABOVE_SR,
+        "max_zoom": render.MAX_ZOOM,
+    }
+
+
 def cache_key(
     scenario: Scenario,
     *,
@@ -91,6 +130,8 @@ def cache_key(
         "resolution_m": float(resolution_m),
         "eye_heights_m": [float(h) for h in eye_heights_m],
         "backend": backend,
+        "backend_settings": backend_settings(backend),
+        "code": grid_code_version(backend),
         "rays_per_landmark": int(rays_per_landmark),
         "min_score": float(min_score),
         "agent_radius_m": float(agent_radius_m),

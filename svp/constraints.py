@@ -18,9 +18,17 @@ STAGE_GUIDE_VISIBILITY = 0
 STAGE_VISITOR_VISIBILITY = 1
 STAGE_ELEVATION = 2
 STAGE_TIME = 3
-STAGE_BODIES = 4
-STAGE_OK = 5
-STAGE_NAMES = ("guide visibility", "visitor visibility", "pointing elevation", "time", "bodies")
+STAGE_SIDE_BY_SIDE = 4
+STAGE_BODIES = 5
+STAGE_OK = 6
+STAGE_NAMES = (
+    "guide visibility",
+    "visitor visibility",
+    "pointing elevation",
+    "time",
+    "side-by-side angle",
+    "bodies (ray re-measurement)",
+)
 
 
 @dataclass(frozen=True)

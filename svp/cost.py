@@ -156,18 +156,19 @@ def eq1_base(
     d_guide_m: np.ndarray,
     d_visitor_m: np.ndarray,
     d_destination_m: np.ndarray,
+    d_return_m: np.ndarray,
     route_duration_s: np.ndarray,
     route_complexity: np.ndarray,
     visitor_score: np.ndarray,
 ) -> np.ndarray:
-    """The first factor of eq. (1) alone (T_Return's path is d_guide_m): the searches' fast path,
-    the same arithmetic as :func:`eq1_cost`."""
+    """The first factor of eq. (1) alone: the searches' fast path, the same arithmetic as
+    :func:`eq1_cost`."""
     t_guide = np.maximum(d_guide_m / w.guide_speed_mps, d_visitor_m / w.visitor_speed_mps)
     kv, kg = w.k_visitor_time, w.k_guide_time
     return np.asarray(
         (t_guide + route_duration_s + w.k_complexity_s * route_complexity) * (kv + kg)
         + d_destination_m * (kv / w.visitor_speed_mps)
-        + d_guide_m * (kg / w.guide_speed_mps)
+        + d_return_m * (kg / w.guide_speed_mps)
         + w.k_visibility * np.maximum(0.0, w.v_desired - visitor_score)
         + np.where(d_visitor_m >= w.guiding_threshold_m, w.guiding_penalty_s, 0.0)
         + 1.0

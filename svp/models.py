@@ -144,10 +144,36 @@ class PlannerParams(_Strict):
         description="Each body is a cylinder from the floor to this much above its eyes: "
         "neither may cut the other's line of sight to the landmark.",
     )
-    prefer_start: bool = Field(
+    side_by_side: bool = Field(
         True,
-        description="When the current positions already are a valid placement, keep them "
-        "(nobody is asked to move) instead of looking for a cheaper one.",
+        description="Stand side by side, as people do when one points: the angle a2 at the "
+        "visitor between the robot's eyes and the landmark must lie within "
+        "side_by_side_angle_rad +- side_by_side_tolerance_rad, so the visitor sees the robot "
+        "at the edge of the view while facing the landmark and the robot can look at both (the "
+        "authors' constraint, 80 +- 15 deg). False leaves the angles to eq. (1) alone.",
+    )
+    side_by_side_angle_rad: float = Field(
+        math.radians(80.0), gt=0.0, lt=math.pi, description="Centre of the a2 window."
+    )
+    side_by_side_tolerance_rad: float = Field(
+        math.radians(15.0), gt=0.0, lt=math.pi, description="Half-width of the a2 window."
+    )
+    max_verified_candidates: int = Field(
+        256,
+        ge=1,
+        le=100_000,
+        description="The best candidates are re-measured with the ray caster at the agents' "
+        "true eye heights, each agent's body a cylinder hiding what lies behind it from the "
+        "other; the search walks down the ranking until one passes, at most this many.",
+    )
+    verification_rays: int = Field(
+        1024, ge=64, le=65_536, description="Rays per landmark and eye in that re-measurement."
+    )
+    prefer_start: bool = Field(
+        False,
+        description="When the current positions (as they are, not snapped to cells) already "
+        "are a valid placement, keep them (nobody is asked to move) instead of the cheapest "
+        "one; off by default so that eq. (1) decides.",
     )
 
     @model_validator(mode="after")
@@ -182,6 +208,11 @@ class PlanRequest(_Strict):
     visitor: Point2
     destination: Point2
     landmarks: list[LandmarkRequest] = Field(min_length=1, max_length=200)
+    base: Point2 | None = Field(
+        None,
+        description="Where the robot returns after the task: D_max and T_Return are measured "
+        "from it. Defaults to `guide`; a re-plan while guiding sends the robot's real base.",
+    )
     visitor_model: VisitorModel = VisitorModel()
     guide_model: GuideModel = GuideModel()
     params: PlannerParams = PlannerParams()
@@ -211,6 +242,11 @@ class PlanResult(BaseModel):
     cost_terms: dict[str, float] = Field(default_factory=dict)
     guiding: bool = False
     states_explored: int = 0
+    candidates_rejected: int = Field(
+        0,
+        description="How many better-ranked candidates the ray re-measurement (bodies, true "
+        "eye heights) rejected before this one passed.",
+    )
     planning_time_s: float = 0.0
     search: str | None = Field(
         None, description="Which search produced this answer (PlannerParams.search)."

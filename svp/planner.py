@@ -11,15 +11,19 @@ import logging
 import math
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
+from scipy.ndimage import binary_dilation
 
-from svp.cache import Grids, load_or_build_grids
-from svp.constraints import visitor_threshold
+from svp.cache import MIN_SCORE, Grids, load_or_build_grids
+from svp.constraints import elevation_rad, visitor_threshold
+from svp.cost import CostTerms, CostWeights, eq1_cost
 from svp.errors import RequestError, ScenarioError
+from svp.measure import Remeasurer
 from svp.models import (
     GuideModel,
     PlannerParams,
@@ -30,7 +34,17 @@ from svp.models import (
     VisitorModel,
 )
 from svp.scenario import Scenario, load_scenario
-from svp.search import Evaluation, Problem, SearchOutcome, evaluate, exhaustive, run_search
+from svp.search import (
+    Choice,
+    Evaluation,
+    Problem,
+    SearchOutcome,
+    Verifier,
+    choose,
+    evaluate,
+    exhaustive,
+    run_search,
+)
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +79,7 @@ class Planner:
         self._scores: dict[tuple[float, str, float], np.ndarray] = {}
         self._dest_distances: dict[tuple[float, float, float], np.ndarray] = {}
         self._centers = {lm.name: lm.center for lm in scenario.landmarks}
+        self._remeasure = Remeasurer(scenario, min_score=MIN_SCORE)
         self._lock = threading.Lock()
 
     @classmethod
@@ -136,9 +151,21 @@ class Planner:
                     f"unknown landmark {name!r} (scenario {self.scenario.name!r} has: "
                     f"{', '.join(vis.landmark_names)})"
                 )
+        _check_thresholds(request)
         g0 = _snap(nav, request.guide, "guide")
         v0 = _snap(nav, request.visitor, "visitor")
         g0_xy, v0_xy = nav.center_of(*g0), nav.center_of(*v0)
+        d_guide = nav.distances_from(*g0_xy)
+        if request.base is None:
+            d_base = d_guide
+        else:
+            b0 = _snap(nav, request.base, "base")
+            d_base = nav.distances_from(*nav.center_of(*b0))
+            if not math.isfinite(float(d_base[g0])):
+                raise RequestError(
+                    f"base ({request.base.x:.2f}, {request.base.y:.2f}) cannot be reached from "
+                    f"the guide's position ({request.guide.x:.2f}, {request.guide.y:.2f})"
+                )
 
         dest_points: list[tuple[float, float]] = []
         entry_dest: list[int] = []
@@ -154,14 +181,24 @@ class Planner:
 
         res = float(nav.resolution_m)
         gh, vh = request.guide_model.eye_height_m, request.visitor_model.eye_height_m
-        guide_score = np.stack([self._score(vis, res, n, gh) for n in names])
-        visitor_score = np.stack([self._score(vis, res, n, vh) for n in names])
+        needed: dict[str, np.ndarray] = {}
+        if not (vis.covers(gh) and vis.covers(vh)):
+            needed = _cells_in_play(
+                request, nav, d_guide=d_guide, d_base=d_base, d_visitor=d_visitor
+            )
+        guide_score = np.stack(
+            [self._score(vis, nav, n, gh, needed.get("guide"), request) for n in names]
+        )
+        visitor_score = np.stack(
+            [self._score(vis, nav, n, vh, needed.get("visitor"), request) for n in names]
+        )
         return Problem(
             origin_xy=(float(nav.origin_xy[0]), float(nav.origin_xy[1])),
-            resolution_m=float(nav.resolution_m),
+            resolution_m=res,
             floor_z=float(nav.floor_z),
             free=nav.free,
-            d_guide_m=nav.distances_from(*g0_xy),
+            d_guide_m=d_guide,
+            d_base_m=d_base,
             d_visitor_m=d_visitor,
             d_destination_m=np.stack(d_dest),
             guide_score=guide_score,
@@ -194,8 +231,30 @@ class Planner:
                 self._dest_distances[key] = d
         return d
 
-    def _score(self, vis: Any, res: float, name: str, eye_height_m: float) -> np.ndarray:
-        """A landmark's score layer at an eye height, interpolated once and kept."""
+    def _score(
+        self,
+        vis: Any,
+        nav: Any,
+        name: str,
+        eye_height_m: float,
+        needed: np.ndarray | None,
+        request: PlanRequest,
+    ) -> np.ndarray:
+        """A landmark's score layer at an eye height: interpolated between the grid's layers
+        once and kept, or, outside them, measured with rays on the cells in play."""
+        res = float(nav.resolution_m)
+        if not vis.covers(eye_height_m):
+            assert needed is not None  # problem() computes it for heights off the layers
+            X, Y = nav.centers()
+            return self._remeasure.layer(
+                landmark=self.scenario.landmark(name).index,
+                eye_height_m=eye_height_m,
+                centres_xy=np.stack([X, Y], axis=-1),
+                needed=needed,
+                floor_z=float(nav.floor_z),
+                resolution_m=res,
+                rays=request.params.verification_rays,
+            )
         key = (res, name, round(eye_height_m, 6))
         layer = self._scores.get(key)
         if layer is None:
@@ -213,11 +272,12 @@ class Planner:
         problem = self.problem(request)
         ev = evaluate(problem)
         outcome = run_search(ev, request.params.search)
-        result = _result(request, ev, outcome)
+        result = self._decide(request, ev, outcome)
         result.planning_time_s = time.perf_counter() - t0
         if result.status == "ok":
             log.info(
-                "plan: point at %s%s, cost %.2f (%s), guide %s, visitor %s, %d states, %.3f s",
+                "plan: point at %s%s, cost %.2f (%s), guide %s, visitor %s, %d states, "
+                "%d candidates rejected by the ray re-measurement, %.3f s",
                 result.landmark,
                 f" (route {result.route})" if result.route else "",
                 result.cost,
@@ -225,11 +285,273 @@ class Planner:
                 _fmt(result.guide),
                 _fmt(result.visitor),
                 result.states_explored,
+                result.candidates_rejected,
                 result.planning_time_s,
             )
         else:
             log.info("plan: no solution: %s", result.reason)
         return result
+
+    # --- deciding ----------------------------------------------------------------------
+
+    def _measure(
+        self, p: Problem, guide_xy: np.ndarray, visitor_xy: np.ndarray, lm: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Re-measured (guide, visitor) scores of problem landmarks ``lm`` at these placements."""
+        index = np.array([self.scenario.landmark(p.landmark_names[i]).index for i in lm])
+        return self._remeasure.pair_scores(
+            guide_xy=guide_xy,
+            visitor_xy=visitor_xy,
+            landmarks=index,
+            floor_z=p.floor_z,
+            guide=p.guide_model,
+            visitor=p.visitor_model,
+            head_clearance_m=p.params.head_clearance_m,
+            rays=p.params.verification_rays,
+        )
+
+    def _verifier(self, ev: Evaluation) -> Verifier:
+        p = ev.problem
+        thr_v = visitor_threshold(p.params, p.visitor_model)
+
+        def verify(states: np.ndarray, entries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            gs, vs = self._measure(
+                p,
+                p.cell_xy(ev.guide_cell[states]),
+                p.cell_xy(ev.visitor_cell[states]),
+                p.entry_landmark[entries],
+            )
+            return (gs >= p.params.v_min_guide) & (vs >= thr_v), vs
+
+        return verify
+
+    def _decide(self, request: PlanRequest, ev: Evaluation, outcome: SearchOutcome) -> PlanResult:
+        p = ev.problem
+        if ev.ring.size == 0:
+            return PlanResult(
+                status="no_solution",
+                reason=(
+                    f"no visitor cell is {p.params.interaction_distance_m:g} m "
+                    f"(+-{p.params.interaction_tolerance:.0%}) from the guide's at resolution "
+                    f"{p.resolution_m:g} m, beyond the {p.params.collision_distance_m:g} m "
+                    "collision distance: use a finer grid"
+                ),
+                search=outcome.search,
+            )
+        if request.params.prefer_start:
+            kept = self._start_placement(request, p)
+            if kept is not None:
+                return kept.result(self, request, ev, outcome)
+        choice = choose(
+            ev, outcome, self._verifier(ev), max_candidates=request.params.max_verified_candidates
+        )
+        if choice.state is None or choice.entry is None:
+            reason = ev.reason(remeasured=choice.remeasured)
+            if outcome.search != "exhaustive":
+                full = exhaustive(ev)
+                best = choose(
+                    ev,
+                    full,
+                    self._verifier(ev),
+                    max_candidates=request.params.max_verified_candidates,
+                )
+                if best.state is not None and best.entry is not None:
+                    found = _cost_of_choice(ev, best)
+                    reason = (
+                        f"the {outcome.search} search explored {outcome.states_explored} states "
+                        f"from the start and found no valid one, but an exhaustive search finds "
+                        f"one (cost {found:.2f}): use search 'exhaustive'"
+                    )
+            return PlanResult(
+                status="no_solution",
+                reason=reason,
+                states_explored=outcome.states_explored,
+                candidates_rejected=choice.rejected,
+                search=outcome.search,
+            )
+        state, entry = choice.state, choice.entry
+        placement = _Placement(
+            guide_xy=p.cell_xy(np.array([ev.guide_cell[state]]))[0],
+            visitor_xy=p.cell_xy(np.array([ev.visitor_cell[state]]))[0],
+            entry=entry,
+            terms=ev.terms(state, entry, visitor_score=choice.visitor_score),
+            d_guide_m=float(p.d_guide_m.ravel()[ev.guide_cell[state]]),
+            d_visitor_m=float(p.d_visitor_m.ravel()[ev.visitor_cell[state]]),
+            rejected=choice.rejected,
+        )
+        return placement.result(self, request, ev, outcome)
+
+    def _start_placement(self, request: PlanRequest, p: Problem) -> _Placement | None:
+        """The current positions, as they are, when they already are a valid placement: every
+        constraint checked at the real positions, visibility re-measured with the bodies."""
+        pr, gm, vm = p.params, p.guide_model, p.visitor_model
+        g = np.array(request.guide.as_tuple())
+        v = np.array(request.visitor.as_tuple())
+        dist = float(np.hypot(*(v - g)))
+        d_i = pr.interaction_distance_m
+        if (dist - d_i) ** 2 >= (d_i * pr.interaction_tolerance) ** 2 or dist < max(
+            pr.collision_distance_m, gm.body_radius_m + vm.body_radius_m
+        ):
+            return None
+        gcell = p.guide_start[0] * p.shape[1] + p.guide_start[1]
+        vcell = p.visitor_start[0] * p.shape[1] + p.visitor_start[1]
+        d_base = float(p.d_base_m.ravel()[gcell])
+        if not (d_base < gm.max_range_m or d_base == 0.0):
+            return None
+        E = len(p.entry_landmark)
+        lm = p.entry_landmark
+        gs, vs = self._measure(p, np.tile(g, (E, 1)), np.tile(v, (E, 1)), lm)
+        w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
+        geye = np.tile([g[0], g[1], p.floor_z + gm.eye_height_m], (E, 1))
+        veye = np.tile([v[0], v[1], p.floor_z + vm.eye_height_m], (E, 1))
+        centers = p.landmark_center[lm]
+        d_dest = p.d_destination_m.reshape(len(p.d_destination_m), -1)[p.entry_destination, vcell]
+        terms = eq1_cost(
+            w=w,
+            d_guide_m=np.zeros(E),
+            d_visitor_m=np.zeros(E),
+            d_destination_m=d_dest,
+            d_return_m=np.full(E, d_base),
+            route_duration_s=p.entry_duration_s,
+            route_complexity=p.entry_complexity,
+            visitor_score=vs * vm.acuity,
+            guide_eye=geye,
+            visitor_eye=veye,
+            landmark_center=centers,
+        )
+        t_task = terms.t_return_s + p.entry_duration_s
+        valid = (
+            (gs >= pr.v_min_guide)
+            & (vs >= visitor_threshold(pr, vm))
+            & (elevation_rad(geye, centers) <= gm.max_pointing_elevation_rad)
+            & (t_task < pr.t_max_s)
+            & np.isfinite(d_dest)
+        )
+        if pr.side_by_side:
+            valid &= (
+                np.abs(terms.a2_rad - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
+            )
+        if not valid.any():
+            log.info("plan: the start is not a valid placement, looking for one")
+            return None
+        e = int(np.flatnonzero(valid)[np.argmin(terms.cost[valid])])
+        one = eq1_cost(
+            w=w,
+            d_guide_m=np.zeros(1),
+            d_visitor_m=np.zeros(1),
+            d_destination_m=d_dest[[e]],
+            d_return_m=np.full(1, d_base),
+            route_duration_s=p.entry_duration_s[[e]],
+            route_complexity=p.entry_complexity[[e]],
+            visitor_score=vs[[e]] * vm.acuity,
+            guide_eye=geye[[e]],
+            visitor_eye=veye[[e]],
+            landmark_center=centers[[e]],
+        )
+        log.info("plan: the start is already a valid placement, kept (prefer_start)")
+        return _Placement(
+            guide_xy=g, visitor_xy=v, entry=e, terms=one, d_guide_m=0.0, d_visitor_m=0.0, rejected=0
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Placement:
+    """A chosen placement, on cell centres or (start kept) at the real positions."""
+
+    guide_xy: np.ndarray
+    visitor_xy: np.ndarray
+    entry: int
+    terms: CostTerms
+    d_guide_m: float
+    d_visitor_m: float
+    rejected: int
+
+    def result(
+        self, planner: Planner, request: PlanRequest, ev: Evaluation, outcome: SearchOutcome
+    ) -> PlanResult:
+        p = ev.problem
+        g_xy, v_xy = self.guide_xy, self.visitor_xy
+        lm = int(p.entry_landmark[self.entry])
+        center = p.landmark_center[lm]
+        yaw_v = math.atan2(center[1] - v_xy[1], center[0] - v_xy[0])
+        yaw_g = _bisector_yaw(g_xy, v_xy, center[:2])
+        # every requested landmark, re-measured here with the bodies: what both really see
+        L = len(p.landmark_names)
+        gs, vs = planner._measure(p, np.tile(g_xy, (L, 1)), np.tile(v_xy, (L, 1)), np.arange(L))
+        seen = (gs >= p.params.v_min_guide) & (vs >= visitor_threshold(p.params, p.visitor_model))
+        request_names = list(dict.fromkeys(lm_.name for lm_ in request.landmarks))
+        visible = [n for n in request_names if seen[p.landmark_names.index(n)]]
+        cost_terms = self.terms.at(0)
+        cost_terms["d_guide_m"] = self.d_guide_m
+        cost_terms["d_visitor_m"] = self.d_visitor_m
+        cost_terms["guide_score"] = float(gs[lm])
+        cost_terms["visitor_score"] = float(vs[lm])
+        moved = bool(np.hypot(*(g_xy - np.array(request.guide.as_tuple()))) > 1e-9)
+        return PlanResult(
+            status="ok",
+            guide=Pose2(x=round(float(g_xy[0]), 9), y=round(float(g_xy[1]), 9), yaw=yaw_g),
+            visitor=Pose2(x=round(float(v_xy[0]), 9), y=round(float(v_xy[1]), 9), yaw=yaw_v),
+            landmark=p.landmark_names[lm],
+            route=request.landmarks[self.entry].route,
+            visible_landmarks=visible,
+            cost=float(self.terms.cost[0]),
+            cost_terms=cost_terms,
+            guiding=bool(
+                (moved and self.d_guide_m > 0.0) or self.d_visitor_m >= p.params.guiding_threshold_m
+            ),
+            states_explored=outcome.states_explored,
+            candidates_rejected=self.rejected,
+            search=outcome.search,
+        )
+
+
+def _cost_of_choice(ev: Evaluation, choice: Choice) -> float:
+    assert choice.state is not None and choice.entry is not None
+    return float(ev.terms(choice.state, choice.entry, visitor_score=choice.visitor_score).cost[0])
+
+
+def _check_thresholds(request: PlanRequest) -> None:
+    """Thresholds below the grid's floor would read "not visible" where a landmark is faintly
+    visible (cells beyond a landmark's reach of MIN_SCORE hold 0): refuse them."""
+    pr = request.params
+    for name, value in (
+        ("params.v_min_guide", pr.v_min_guide),
+        (
+            "visitor threshold params.v_min_visitor / visitor_model.acuity",
+            visitor_threshold(pr, request.visitor_model),
+        ),
+    ):
+        if value < MIN_SCORE:
+            raise RequestError(
+                f"{name} is {value:.3g}, below {MIN_SCORE:g}, the lowest visibility score the "
+                "grids measure (beyond a landmark's reach they hold 0)"
+            )
+
+
+def _cells_in_play(
+    request: PlanRequest,
+    nav: Any,
+    *,
+    d_guide: np.ndarray,
+    d_base: np.ndarray,
+    d_visitor: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """The cells a request can place each agent on: the guide within range of its base, the
+    visitor on the interaction ring around those (what an off-layer eye height must measure)."""
+    pr = request.params
+    max_range = request.guide_model.max_range_m
+    guide = (
+        nav.free
+        & np.isfinite(d_guide)
+        & np.isfinite(d_base)
+        & ((d_base < max_range) | (d_base == 0))
+    )
+    reach = pr.interaction_distance_m * (1.0 + pr.interaction_tolerance)
+    n = int(math.ceil(reach / float(nav.resolution_m)))
+    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
+    disk = np.hypot(dy, dx) * float(nav.resolution_m) <= reach + 1e-9
+    visitor = binary_dilation(guide, structure=disk) & nav.free & np.isfinite(d_visitor)
+    return {"guide": np.asarray(guide), "visitor": np.asarray(visitor)}
 
 
 def _snap(nav: Any, p: Point2, who: str) -> tuple[int, int]:
@@ -242,14 +564,11 @@ def _snap(nav: Any, p: Point2, who: str) -> tuple[int, int]:
 
 def _exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[float, float]:
     """Where the visitor leaves the grid on the way to (x, y) (§V-A): the point itself on a free
-    cell, else the centre of the reachable free cell nearest it (as NavGrid.exit_point, reusing
+    cell the visitor can reach, else the centre of the reachable free cell nearest it (off the
+    map, in an obstacle, or on a free island no path reaches: NavGrid.exit_point's rule, reusing
     the visitor's path lengths instead of running Dijkstra again)."""
     cell = nav.cell_of(x, y)
-    if cell is not None and nav.free[cell]:
-        if not math.isfinite(float(d_visitor[cell])):
-            raise RequestError(
-                f"destination ({x:.2f}, {y:.2f}) cannot be reached from the visitor's position"
-            )
+    if cell is not None and nav.free[cell] and math.isfinite(float(d_visitor[cell])):
         return (float(x), float(y))
     X, Y = nav.centers()
     d2 = np.where(np.isfinite(d_visitor), (X - x) ** 2 + (Y - y) ** 2, np.inf)
@@ -258,6 +577,14 @@ def _exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[fl
         raise RequestError(f"destination ({x:.2f}, {y:.2f}): no free cell is reachable")
     iy, ix = divmod(best, nav.shape[1])
     cx, cy = nav.center_of(iy, ix)
+    log.info(
+        "destination (%.2f, %.2f) is not on floor the visitor can reach: the visitor leaves "
+        "the map at (%.2f, %.2f)",
+        x,
+        y,
+        cx,
+        cy,
+    )
     return (float(cx), float(cy))
 
 
@@ -271,94 +598,6 @@ def _why(result: PlanResult) -> str:
         f"guiding {t.get('t_guide_s', 0.0):.1f} s, directions {t.get('t_indic_s', 0.0):.1f} s, "
         f"then {t.get('t_destination_s', 0.0):.1f} s to go, visibility deficit "
         f"{t.get('visibility_deficit', 0.0):.2f}, angle factor {t.get('angle_factor', 0.0):.2f}"
-    )
-
-
-def _start_state(ev: Evaluation) -> int | None:
-    """The state X0 itself (both at their snapped start cells), if it is on the ring."""
-    p = ev.problem
-    nx = p.shape[1]
-    diy = p.visitor_start[0] - p.guide_start[0]
-    dix = p.visitor_start[1] - p.guide_start[1]
-    k = ev.ring.index_of(diy, dix)
-    if k is None:
-        return None
-    g0 = p.guide_start[0] * nx + p.guide_start[1]
-    hit = np.flatnonzero((ev.guide_cell == g0) & (ev.offset == k))
-    return int(hit[0]) if len(hit) else None
-
-
-def _result(request: PlanRequest, ev: Evaluation, outcome: SearchOutcome) -> PlanResult:
-    p = ev.problem
-    if ev.ring.size == 0:
-        return PlanResult(
-            status="no_solution",
-            reason=(
-                f"no visitor cell is {p.params.interaction_distance_m:g} m "
-                f"(+-{p.params.interaction_tolerance:.0%}) from the guide's at resolution "
-                f"{p.resolution_m:g} m, beyond the {p.params.collision_distance_m:g} m "
-                "collision distance: use a finer grid"
-            ),
-            search=outcome.search,
-        )
-    state, entry = outcome.state, outcome.entry
-    s0 = _start_state(ev) if request.params.prefer_start else None
-    if s0 is not None and np.isfinite(ev.cost[s0]):
-        state, entry = s0, int(ev.entry[s0])
-    if state is None or entry is None:
-        reason = ev.reason()
-        if outcome.search != "exhaustive":
-            best = exhaustive(ev)
-            if best.state is not None:
-                reason = (
-                    f"the {outcome.search} search explored {outcome.states_explored} states from "
-                    f"the start and found no valid one (an exhaustive search finds one, cost "
-                    f"{best.cost:.2f})"
-                )
-        return PlanResult(
-            status="no_solution",
-            reason=reason,
-            states_explored=outcome.states_explored,
-            search=outcome.search,
-        )
-
-    nx = p.shape[1]
-    gcell, vcell = int(ev.guide_cell[state]), int(ev.visitor_cell[state])
-    g_xy = p.cell_xy(np.array([gcell]))[0]
-    v_xy = p.cell_xy(np.array([vcell]))[0]
-    lm = int(p.entry_landmark[entry])
-    center = p.landmark_center[lm]
-    terms = ev.terms(state, entry)
-    to_lm_v = center[:2] - v_xy
-    yaw_v = math.atan2(to_lm_v[1], to_lm_v[0])
-    yaw_g = _bisector_yaw(g_xy, v_xy, center[:2])
-
-    thr_v = visitor_threshold(p.params, p.visitor_model)
-    gs = p.guide_score.reshape(len(p.landmark_names), -1)[:, gcell]
-    vs = p.visitor_score.reshape(len(p.landmark_names), -1)[:, vcell]
-    seen = (gs >= p.params.v_min_guide) & (vs >= thr_v)
-    request_names = list(dict.fromkeys(lm_.name for lm_ in request.landmarks))
-    visible = [n for n in request_names if seen[p.landmark_names.index(n)]]
-
-    d_v = float(p.d_visitor_m.ravel()[vcell])
-    guide_moves = gcell != p.guide_start[0] * nx + p.guide_start[1]
-    cost_terms = terms.at(0)
-    cost_terms["d_guide_m"] = float(p.d_guide_m.ravel()[gcell])
-    cost_terms["d_visitor_m"] = d_v
-    cost_terms["guide_score"] = float(gs[lm])
-    cost_terms["visitor_score"] = float(vs[lm])
-    return PlanResult(
-        status="ok",
-        guide=Pose2(x=round(float(g_xy[0]), 9), y=round(float(g_xy[1]), 9), yaw=yaw_g),
-        visitor=Pose2(x=round(float(v_xy[0]), 9), y=round(float(v_xy[1]), 9), yaw=yaw_v),
-        landmark=p.landmark_names[lm],
-        route=request.landmarks[entry].route,
-        visible_landmarks=visible,
-        cost=float(terms.cost[0]),
-        cost_terms=cost_terms,
-        guiding=bool(guide_moves or d_v >= p.params.guiding_threshold_m),
-        states_explored=outcome.states_explored,
-        search=outcome.search,
     )
 
 

@@ -4,7 +4,9 @@ A landmark's visible solid angle from an eye is measured by rays aimed only at t
 bounds the landmark (the bounding sphere of its vertices), laid on a spherical Fibonacci
 lattice over the cone's cap: uniform in solid angle and stratified, so a small sign gets as
 many rays as a shop front. The answer is the cone's solid angle times the fraction of rays
-whose first hit belongs to the landmark; every other face of the scene occludes.
+whose first hit belongs to the landmark; every other face of the scene occludes. A face may
+belong to several landmarks (a group and its members): a hit on it counts for each of them.
+Bodies (:mod:`svp.bodies`) can be added per eye: a ray that enters one first is stopped there.
 """
 
 from __future__ import annotations
@@ -15,11 +17,12 @@ import math
 import numpy as np
 import trimesh
 
-from svp.scenario import Scenario
+from svp.bodies import Cylinders, ray_cylinder_entry
+from svp.scenario import FaceLandmarks, Scenario
 
 log = logging.getLogger(__name__)
 
-#: first_hit_owner codes besides landmark indices
+#: first_hit_group codes besides group indices
 OTHER_GEOMETRY = -1
 NOTHING = -2
 
@@ -90,7 +93,7 @@ class SceneRaycaster:
     def __init__(self, scenario: Scenario) -> None:
         self._setup(
             mesh=scenario.mesh,
-            face_owner=np.asarray(scenario.face_landmark),
+            faces=scenario.face_landmarks,
             landmark_names=tuple(lm.name for lm in scenario.landmarks),
             landmark_vertices=[np.asarray(lm.mesh.vertices) for lm in scenario.landmarks],
         )
@@ -101,7 +104,8 @@ class SceneRaycaster:
         *,
         vertices: np.ndarray,
         faces: np.ndarray,
-        face_owner: np.ndarray,
+        face_group: np.ndarray,
+        groups: np.ndarray,
         landmark_names: tuple[str, ...],
         landmark_vertices: list[np.ndarray],
     ) -> SceneRaycaster:
@@ -110,7 +114,7 @@ class SceneRaycaster:
         mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
         self._setup(
             mesh=mesh,
-            face_owner=face_owner,
+            faces=FaceLandmarks(face_group=face_group, groups=groups),
             landmark_names=landmark_names,
             landmark_vertices=landmark_vertices,
         )
@@ -121,7 +125,8 @@ class SceneRaycaster:
         return {
             "vertices": np.asarray(self.mesh.vertices),
             "faces": np.asarray(self.mesh.faces),
-            "face_owner": self._owner_lut[:-1].copy(),
+            "face_group": self.faces.face_group,
+            "groups": self.faces.groups,
             "landmark_names": self.landmark_names,
             "landmark_vertices": self._landmark_vertices,
         }
@@ -130,7 +135,7 @@ class SceneRaycaster:
         self,
         *,
         mesh: trimesh.Trimesh,
-        face_owner: np.ndarray,
+        faces: FaceLandmarks,
         landmark_names: tuple[str, ...],
         landmark_vertices: list[np.ndarray],
     ) -> None:
@@ -150,34 +155,56 @@ class SceneRaycaster:
             vertices=((vertices - self._shift) * self._scale).astype(np.float32),
             indices=np.asarray(mesh.faces, dtype=np.int32),
         )
-        owner = np.asarray(face_owner, dtype=np.int32)
-        if len(owner) != len(mesh.faces):
-            raise ValueError("face_landmark does not match the merged mesh's faces")
+        group = np.asarray(faces.face_group, dtype=np.int32)
+        if len(group) != len(mesh.faces):
+            raise ValueError("face_landmarks does not match the merged mesh's faces")
+        self.faces = faces
         # embree's -1 (no hit) indexes the last slot
-        self._owner_lut = np.concatenate([owner, np.array([NOTHING], dtype=np.int32)])
+        self._group_lut = np.concatenate([group, np.array([NOTHING], dtype=np.int32)])
+        # [G + 2, L]: the landmarks of each group, then OTHER_GEOMETRY and NOTHING (none)
+        self._members = np.concatenate(
+            [np.asarray(faces.groups, dtype=bool), np.zeros((2, len(landmark_names)), bool)]
+        )
         self.landmark_names = landmark_names
         self._landmark_vertices = landmark_vertices
         spheres = [bounding_sphere(v) for v in landmark_vertices]
         self.sphere_centers = np.array([c for c, _ in spheres], dtype=np.float64).reshape(-1, 3)
         self.sphere_radii = np.array([r for _, r in spheres], dtype=np.float64)
         # build the Embree scene now, so a worker pays for it once
-        self.first_hit_owner(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
+        self.first_hit_group(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
 
     def _to_embree(self, points: np.ndarray) -> np.ndarray:
         return ((np.asarray(points, dtype=np.float64) - self._shift) * self._scale).astype(
             np.float32
         )
 
-    def _owners(self, origins32: np.ndarray, dirs32: np.ndarray) -> np.ndarray:
-        """Owners of the first hits of rays already in Embree's frame (float32, unit dirs)."""
+    def _groups(
+        self, origins32: np.ndarray, dirs32: np.ndarray, max_dist32: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Face groups of the first hits of rays already in Embree's frame (float32, unit dirs),
+        each ray ending at ``max_dist32`` (Embree's frame) when given."""
         out = np.empty(len(origins32), dtype=np.int32)
         for s in range(0, len(origins32), RAYS_PER_CALL):
-            tri = self._embree.run(origins32[s : s + RAYS_PER_CALL], dirs32[s : s + RAYS_PER_CALL])
-            out[s : s + RAYS_PER_CALL] = self._owner_lut[np.asarray(tri)]
+            e = s + RAYS_PER_CALL
+            if max_dist32 is None:
+                tri = self._embree.run(origins32[s:e], dirs32[s:e])
+            else:
+                tri = self._embree.run(origins32[s:e], dirs32[s:e], dists=max_dist32[s:e])
+            out[s:e] = self._group_lut[np.asarray(tri)]
         return out
 
-    def first_hit_owner(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """int32 [n]: landmark index of each ray's first hit, -1 other geometry, -2 nothing."""
+    def members(self, groups: np.ndarray) -> np.ndarray:
+        """bool[..., L]: the landmarks a first hit on each group code counts for."""
+        return np.asarray(self._members[np.asarray(groups)])
+
+    def first_hit_landmarks(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """bool [n, L]: the landmarks holding each ray's first hit (none: other geometry or
+        nothing)."""
+        return self.members(self.first_hit_group(origins, directions))
+
+    def first_hit_group(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """int32 [n]: face group of each ray's first hit (a row of ``faces.groups``), -1 other
+        geometry, -2 nothing."""
         origins = np.asarray(origins, dtype=np.float64)
         directions = np.asarray(directions, dtype=np.float64)
         if origins.shape != directions.shape or origins.ndim != 2 or origins.shape[1] != 3:
@@ -185,20 +212,31 @@ class SceneRaycaster:
         norm = np.linalg.norm(directions, axis=1, keepdims=True)
         if not np.all(norm > 0):
             raise ValueError("ray directions must not be zero")
-        return self._owners(
+        return self._groups(
             np.ascontiguousarray(self._to_embree(origins)),
             np.ascontiguousarray((directions / norm).astype(np.float32)),
         )
 
     def landmark_solid_angles(
-        self, eyes_xyz: np.ndarray, landmark: int, *, rays: int = 1024
+        self,
+        eyes_xyz: np.ndarray,
+        landmark: int,
+        *,
+        rays: int = 1024,
+        blockers: Cylinders | None = None,
     ) -> np.ndarray:
-        """float64 [M]: visible solid angle (sr) of ``landmark`` from each eye [M, 3]."""
+        """float64 [M]: visible solid angle (sr) of ``landmark`` from each eye [M, 3].
+
+        ``blockers`` (M rows) adds one body per eye: row i hides what lies behind it from eye i.
+        """
         eyes = np.asarray(eyes_xyz, dtype=np.float64).reshape(-1, 3)
         if not 0 <= landmark < len(self.sphere_radii):
             raise IndexError(f"landmark index {landmark} out of range")
         if rays < 1:
             raise ValueError("rays must be positive")
+        if blockers is not None and len(blockers) != len(eyes):
+            raise ValueError("blockers must have one row per eye")
+        holds = self._members[:, landmark]
         out = np.zeros(len(eyes))
         per_call = max(1, RAYS_PER_CALL // rays)
         c, r = self.sphere_centers[landmark], self.sphere_radii[landmark]
@@ -213,10 +251,16 @@ class SceneRaycaster:
             sin_half = np.where(inside, 1.0, r / np.where(d > 0, d, 1.0))
             cos_half = np.where(inside, -1.0, np.sqrt(np.clip(1.0 - sin_half**2, 0.0, 1.0)))
             cone_sr = 2.0 * math.pi * (1.0 - cos_half)
-            dirs = cone_directions(axes, cos_half, rays).reshape(-1, 3)
+            dirs3 = cone_directions(axes, cos_half, rays)
+            max_dist = None
+            if blockers is not None:
+                t = ray_cylinder_entry(e, dirs3, blockers.take(np.arange(s, s + len(e))))
+                max_dist = np.ascontiguousarray(
+                    np.minimum(t * self._scale, 1e30).astype(np.float32).ravel()
+                )
             origins = np.repeat(self._to_embree(e), rays, axis=0)
-            owner = self._owners(origins, dirs).reshape(len(e), rays)
-            out[s : s + per_call] = cone_sr * (owner == landmark).mean(axis=1)
+            group = self._groups(origins, dirs3.reshape(-1, 3), max_dist).reshape(len(e), rays)
+            out[s : s + per_call] = cone_sr * holds[group].mean(axis=1)
         return out
 
     def landmark_solid_angle(

@@ -1,15 +1,17 @@
 """Visibility by rendering, as the paper does it (§V-C.2): the second visibility backend.
 
-Each landmark gets a unique colour, every other triangle is drawn as an occluder, and the scene
-is rendered offscreen (pyrender through EGL, Mesa's llvmpipe on the CPU) onto the faces of a
-cube map: six 90° views, so no view is distorted beyond the paper's 90° limit. Each pixel is
-weighted by its exact solid angle, so a landmark's solid angle is the sum of the weights of its
-pixels. Only the faces that some landmark's bounding cone touches are rendered, and only for
-the landmarks within reach of the cell (the ray backend's rule: beyond
-sqrt(A / (min_score · unit)) a landmark of largest projected area A cannot reach ``min_score``).
-A landmark that covers few pixels of a face is measured again on a magnified tile of that face
-(its pixels are still cube-map pixels, only smaller), so a distant sign near the visibility
-threshold is counted over hundreds of pixels rather than a few dozen.
+Each face group (the faces held by one set of landmarks: a group landmark such as
+``elevator_door_?`` shares its members' faces, INTERFACES.md) gets a unique colour, every other
+triangle is drawn as an occluder, and the scene is rendered offscreen (pyrender through EGL,
+Mesa's llvmpipe on the CPU) onto the faces of a cube map: six 90° views, so no view is distorted
+beyond the paper's 90° limit. Each pixel is weighted by its exact solid angle, so a landmark's
+solid angle is the sum of the weights of the pixels of every group it holds (a pixel on a
+shared face counts for each of its landmarks). Only the faces that some landmark's bounding
+cone touches are rendered, and only for the landmarks within reach of the cell (the ray
+backend's rule: beyond sqrt(A / (min_score · unit)) a landmark of largest projected area A
+cannot reach ``min_score``). A landmark that covers few pixels of a face is measured again on a
+magnified tile of that face (its pixels are still cube-map pixels, only smaller), so a distant
+sign near the visibility threshold is counted over hundreds of pixels rather than a few dozen.
 
 One OpenGL context serves the whole process (pyrender's EGL teardown would break any other),
 shared under a lock and released after each render so any thread may render next.
@@ -41,7 +43,7 @@ from tqdm import tqdm
 from svp.errors import SvpError
 from svp.models import VISIBILITY_UNIT_SR
 from svp.navgrid import NavGrid
-from svp.scenario import Scenario
+from svp.scenario import FaceLandmarks, Scenario
 from svp.visibility import BACKENDS, VisibilityGrid
 
 log = logging.getLogger(__name__)
@@ -195,13 +197,15 @@ def camera_pose(eye: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndar
 
 
 def bounding_spheres(
-    vertices: np.ndarray, faces: np.ndarray, face_landmark: np.ndarray, n_landmarks: int
+    vertices: np.ndarray, faces: np.ndarray, face_landmarks: FaceLandmarks
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Centre float[L, 3] and radius float[L] of a sphere around each landmark's triangles."""
+    """Centre float[L, 3] and radius float[L] of a sphere around each landmark's triangles
+    (every face it holds, shared with other landmarks or not)."""
+    n_landmarks = face_landmarks.n_landmarks
     centers = np.zeros((n_landmarks, 3))
     radii = np.zeros(n_landmarks)
     for i in range(n_landmarks):
-        pts = vertices[np.unique(faces[face_landmark == i])]
+        pts = vertices[np.unique(faces[face_landmarks.face_mask(i)])]
         if len(pts) == 0:
             continue
         centers[i] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
@@ -210,12 +214,12 @@ def bounding_spheres(
 
 
 def landmark_box_corners(
-    vertices: np.ndarray, faces: np.ndarray, face_landmark: np.ndarray, n_landmarks: int
+    vertices: np.ndarray, faces: np.ndarray, face_landmarks: FaceLandmarks
 ) -> np.ndarray:
     """float[L, 8, 3]: the corners of each landmark's axis-aligned bounding box."""
-    out = np.zeros((n_landmarks, 8, 3))
-    for i in range(n_landmarks):
-        pts = vertices[np.unique(faces[face_landmark == i])]
+    out = np.zeros((face_landmarks.n_landmarks, 8, 3))
+    for i in range(face_landmarks.n_landmarks):
+        pts = vertices[np.unique(faces[face_landmarks.face_mask(i)])]
         if len(pts):
             out[i] = trimesh.bounds.corners(np.array([pts.min(axis=0), pts.max(axis=0)]))
     return out
@@ -232,38 +236,68 @@ def pixel_solid_angles_sr(x_edges: np.ndarray, y_edges: np.ndarray) -> np.ndarra
 OCCLUDER_RGB = (255, 255, 255)
 
 
-def landmark_rgb(index: int) -> tuple[int, int, int]:
-    """Segmentation colour of a landmark: its index + 1 in 24 bits (0 is the background)."""
-    k = index + 1
-    return (k & 255, (k >> 8) & 255, (k >> 16) & 255)
+def id_rgb(code: int) -> tuple[int, int, int]:
+    """Segmentation colour of a code (a face group's index + 1) in 24 bits (0: background)."""
+    return (code & 255, (code >> 8) & 255, (code >> 16) & 255)
+
+
+def group_rgb(group: int) -> tuple[int, int, int]:
+    """Segmentation colour of a face group: its index + 1."""
+    return id_rgb(group + 1)
+
+
+#: The code a solo render (one landmark's faces against everything else) gives its pixels.
+_SOLO_CODE = 1
 
 
 @dataclass(frozen=True)
 class SceneArrays:
-    """What a renderer needs, as plain arrays (cheap to send to worker processes)."""
+    """What a renderer needs, as plain arrays (cheap to send to worker processes).
+
+    ``face_group`` and ``groups`` are :class:`svp.scenario.FaceLandmarks`: a face may belong to
+    several landmarks (a group landmark and its members), and a pixel showing it counts for
+    each of them.
+    """
 
     vertices: np.ndarray  # float[V, 3], scenario frame
     faces: np.ndarray  # int[F, 3]
-    face_landmark: np.ndarray  # int[F]: landmark index or -1 (occluder)
-    n_landmarks: int
+    face_group: np.ndarray  # int[F]: face group, -1 for an occluder
+    groups: np.ndarray  # bool[G, L]: the landmarks holding each face group
+
+    @property
+    def n_landmarks(self) -> int:
+        return int(self.groups.shape[1])
+
+    @property
+    def face_landmarks(self) -> FaceLandmarks:
+        return FaceLandmarks(face_group=self.face_group, groups=self.groups)
 
     @classmethod
-    def from_mesh(
-        cls, *, mesh: trimesh.Trimesh, face_landmark: np.ndarray, n_landmarks: int
-    ) -> SceneArrays:
+    def from_mesh(cls, *, mesh: trimesh.Trimesh, face_landmarks: FaceLandmarks) -> SceneArrays:
+        if len(face_landmarks.face_group) != len(mesh.faces):
+            raise ValueError("face_landmarks does not match the mesh's faces")
         return cls(
             vertices=np.asarray(mesh.vertices, dtype=np.float64),
             faces=np.asarray(mesh.faces, dtype=np.int64),
-            face_landmark=np.asarray(face_landmark, dtype=np.int64),
-            n_landmarks=n_landmarks,
+            face_group=np.asarray(face_landmarks.face_group, dtype=np.int64),
+            groups=np.asarray(face_landmarks.groups, dtype=bool).reshape(
+                -1, face_landmarks.n_landmarks
+            ),
         )
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> SceneArrays:
+        """The scenario's merged mesh and which landmarks hold each of its faces."""
+        return cls.from_mesh(mesh=scenario.mesh, face_landmarks=scenario.face_landmarks)
 
 
 class SegmentationRenderer:
-    """Renders which landmark covers each pixel of a perspective view (segmentation colours).
+    """Renders which face group covers each pixel of a perspective view (segmentation colours).
 
     One node holds every occluder (per-node overhead dominates, FACTS.md) and one node each
-    landmark; back faces are drawn too, so a wall occludes from both sides as a ray would see.
+    face group, coloured by group index + 1; :meth:`members` turns a pixel's code into the
+    landmarks it counts for (all those holding the group: a group landmark and its members
+    share faces). Back faces are drawn too, so a wall occludes from both sides as a ray would.
     """
 
     def __init__(
@@ -280,29 +314,31 @@ class SegmentationRenderer:
         pyrender = import_pyrender()
         self._pyrender = pyrender
         self.n_landmarks = arrays.n_landmarks
+        self.n_groups = int(arrays.groups.shape[0])
         self.width_px = width_px
         self.height_px = height_px
-        self.centers, self.radii = bounding_spheres(
-            arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
-        )
-        self.box_corners = landmark_box_corners(
-            arrays.vertices, arrays.faces, arrays.face_landmark, arrays.n_landmarks
+        faces = arrays.face_landmarks
+        self.centers, self.radii = bounding_spheres(arrays.vertices, arrays.faces, faces)
+        self.box_corners = landmark_box_corners(arrays.vertices, arrays.faces, faces)
+        #: bool[G + 1, L]: row ``code`` (group + 1, 0 none) names the landmarks a pixel counts for
+        self.code_members = np.concatenate(
+            [np.zeros((1, self.n_landmarks), dtype=bool), np.asarray(arrays.groups, dtype=bool)]
         )
         extent = float(np.ptp(arrays.vertices, axis=0).max()) if len(arrays.vertices) else 1.0
         self._arrays = arrays
         self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._seg_map: dict[Any, tuple[int, int, int]] = {}
-        occluder = arrays.face_landmark < 0
+        occluder = arrays.face_group < 0
         node = self._add_node(arrays.vertices, arrays.faces[occluder])
         if node is not None:
             self._seg_map[node] = OCCLUDER_RGB
-        self._landmark_nodes: list[Any] = []
-        for i in range(arrays.n_landmarks):
-            node = self._add_node(arrays.vertices, arrays.faces[arrays.face_landmark == i])
+        self._group_nodes: list[Any] = []
+        for g in range(self.n_groups):
+            node = self._add_node(arrays.vertices, arrays.faces[arrays.face_group == g])
             if node is not None:
-                self._seg_map[node] = landmark_rgb(i)
-            self._landmark_nodes.append(node)
-        # per landmark: {everything else: occluder, the landmark: its colour}, built on demand
+                self._seg_map[node] = group_rgb(g)
+            self._group_nodes.append(node)
+        # per landmark: {its groups' nodes: one colour, the rest merged: occluder}, on demand
         self._solo_maps: dict[int, dict[Any, tuple[int, int, int]]] = {}
         self._solo_faces = 0
         focal_px = (height_px / 2.0) / math.tan(yfov_rad / 2.0)
@@ -327,53 +363,100 @@ class SegmentationRenderer:
         )
         return self._scene.add(self._pyrender.Mesh(primitives=[prim]))
 
-    def _solo_map(self, landmark: int) -> dict[Any, tuple[int, int, int]]:
-        """Two nodes that draw the same picture of one landmark as the full map: it, and all
-        the rest merged (per-node overhead dominates a render). The full map once the merged
-        copies would exceed SOLO_FACE_BUDGET triangles in all."""
+    def _solo_map(self, landmark: int) -> dict[Any, tuple[int, int, int]] | None:
+        """Few nodes that draw one landmark as the full map would, in one colour: the nodes
+        of the groups holding it, and all the rest merged (per-node overhead dominates a
+        render). None once the merged copies would exceed SOLO_FACE_BUDGET triangles in all."""
         solo = self._solo_maps.get(landmark)
         if solo is not None:
             return solo
         a = self._arrays
-        rest = a.face_landmark != landmark
-        node = self._landmark_nodes[landmark]
-        if node is None or self._solo_faces + int(rest.sum()) > SOLO_FACE_BUDGET:
-            return self._seg_map
+        holding = np.flatnonzero(a.groups[:, landmark])
+        nodes = [self._group_nodes[g] for g in holding if self._group_nodes[g] is not None]
+        mine = np.isin(a.face_group, holding)
+        rest = ~mine
+        if not nodes or self._solo_faces + int(rest.sum()) > SOLO_FACE_BUDGET:
+            return None
         self._solo_faces += int(rest.sum())
-        solo = {node: landmark_rgb(landmark)}
+        solo = dict.fromkeys(nodes, id_rgb(_SOLO_CODE))
         rest_node = self._add_node(a.vertices, a.faces[rest])
         if rest_node is not None:
             solo[rest_node] = OCCLUDER_RGB
         self._solo_maps[landmark] = solo
         return solo
 
-    def render_ids(
+    def _render_codes(
+        self,
+        pose: np.ndarray,
+        seg_map: dict[Any, tuple[int, int, int]],
+        *,
+        intrinsics: tuple[float, float, float, float] | None,
+        occluders: Sequence[trimesh.Trimesh],
+    ) -> np.ndarray:
+        """The 24-bit colour code under each pixel, int32[height, width] (0: nothing)."""
+        fx, fy, cx, cy = intrinsics if intrinsics is not None else self.intrinsics
+        self._camera.fx, self._camera.fy, self._camera.cx, self._camera.cy = fx, fy, cx, cy
+        self._scene.set_pose(self._camera_node, pose)
+        extra = [
+            self._add_node(np.asarray(m.vertices, float), np.asarray(m.faces)) for m in occluders
+        ]
+        if extra:
+            seg_map = {**seg_map, **{n: OCCLUDER_RGB for n in extra if n is not None}}
+        try:
+            colour = render_scene(
+                self._scene,
+                width_px=self.width_px,
+                height_px=self.height_px,
+                flags=self._flags,
+                seg_node_map=seg_map,
+            )
+        finally:
+            for n in extra:
+                if n is not None:
+                    self._scene.remove_node(n)
+        self.views_rendered += 1
+        c = colour.astype(np.int32)
+        return np.asarray(c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16))
+
+    def render_groups(
         self,
         pose: np.ndarray,
         *,
         intrinsics: tuple[float, float, float, float] | None = None,
-        only: int | None = None,
+        occluders: Sequence[trimesh.Trimesh] = (),
     ) -> np.ndarray:
-        """Landmark index + 1 under each pixel (0: occluder or nothing), int[height, width].
+        """Face group + 1 under each pixel (0: occluder or nothing), int[height, width].
 
         ``intrinsics`` (fx, fy, cx, cy in pixels) replaces the view's own, e.g. to render a
-        magnified tile of it; ``only`` draws every landmark but that one as an occluder.
+        magnified tile of it; ``occluders`` are extra meshes (bodies) hiding what is behind
+        them in this render only. ``code_members[codes]`` gives each pixel's landmarks.
         """
-        fx, fy, cx, cy = intrinsics if intrinsics is not None else self.intrinsics
-        self._camera.fx, self._camera.fy, self._camera.cx, self._camera.cy = fx, fy, cx, cy
-        self._scene.set_pose(self._camera_node, pose)
-        colour = render_scene(
-            self._scene,
-            width_px=self.width_px,
-            height_px=self.height_px,
-            flags=self._flags,
-            seg_node_map=self._seg_map if only is None else self._solo_map(only),
-        )
-        c = colour.astype(np.int32)
-        ids = c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
-        ids[ids > self.n_landmarks] = 0
-        self.views_rendered += 1
-        return ids
+        codes = self._render_codes(pose, self._seg_map, intrinsics=intrinsics, occluders=occluders)
+        codes[codes > self.n_groups] = 0
+        return codes
+
+    def members(self, codes: np.ndarray) -> np.ndarray:
+        """bool[..., L]: the landmarks each pixel code of :meth:`render_groups` counts for."""
+        return np.asarray(self.code_members[np.asarray(codes)])
+
+    def render_landmark_mask(
+        self,
+        pose: np.ndarray,
+        landmark: int,
+        *,
+        intrinsics: tuple[float, float, float, float] | None = None,
+        occluders: Sequence[trimesh.Trimesh] = (),
+    ) -> np.ndarray:
+        """bool[height, width]: the pixels where one landmark's faces are seen (shared faces
+        included), everything else occluding; arguments as :meth:`render_groups`."""
+        if not 0 <= landmark < self.n_landmarks:
+            raise IndexError(f"landmark index {landmark} out of range")
+        solo = self._solo_map(landmark)
+        if solo is None:
+            codes = self.render_groups(pose, intrinsics=intrinsics, occluders=occluders)
+            return np.asarray(self.code_members[codes, landmark])
+        codes = self._render_codes(pose, solo, intrinsics=intrinsics, occluders=occluders)
+        return np.asarray(codes == _SOLO_CODE)
 
 
 class CubeMapRenderer(SegmentationRenderer):
@@ -422,10 +505,9 @@ class CubeMapRenderer(SegmentationRenderer):
         mask = self.radii > 0
         if measure is not None:
             mask = mask & np.asarray(measure, dtype=bool)
-        n = self.n_landmarks + 1
-        total = np.zeros(n)
+        total = np.zeros(self.n_landmarks)
         if not mask.any():
-            return total[1:]
+            return total
         offset = self.centers[mask] - eye
         dist = np.linalg.norm(offset, axis=1)
         radius = self.radii[mask]
@@ -437,27 +519,29 @@ class CubeMapRenderer(SegmentationRenderer):
         axes = np.array([f for f, _up in CUBE_FACES])
         angle_to_axis = np.arccos(np.clip(directions @ axes.T, -1.0, 1.0))  # [Lm, 6]
         touched = angle_to_axis <= FACE_HALF_DIAGONAL_RAD + half[:, None]
+        n_codes = self.n_groups + 1
+        members = self.code_members.astype(np.float64)  # [G + 1, L]
         for k in np.flatnonzero(touched.any(axis=0)):
             forward, up = CUBE_FACES[k]
             pose = camera_pose(eye, np.array(forward), np.array(up))
-            ids = self.render_ids(pose).ravel()
-            face_sr = np.bincount(ids, weights=self.pixel_sr, minlength=n)
+            codes = self.render_groups(pose).ravel()
+            # per group, then per landmark: a pixel of a shared face counts for each holder
+            face_sr = np.bincount(codes, weights=self.pixel_sr, minlength=n_codes) @ members
             if self.refine_below_px > 0 and self.max_zoom > 1:
-                counts = np.bincount(ids, minlength=n)[1:]
+                counts = np.bincount(codes, minlength=n_codes) @ members
                 small = (
                     (counts > 0)
                     & (counts < self.refine_below_px)
-                    & (face_sr[1:] >= self.refine_above_sr)
+                    & (face_sr >= self.refine_above_sr)
                     & mask
                 )
                 for li in np.flatnonzero(small):
                     refined = self._tile_solid_angle_sr(eye, pose, int(li))
                     if refined is not None:
-                        face_sr[li + 1] = refined
+                        face_sr[li] = refined
             total += face_sr
-        out = total[1:]
-        out[~mask] = 0.0
-        return out
+        total[~mask] = 0.0
+        return total
 
     def _tile_solid_angle_sr(self, eye: np.ndarray, pose: np.ndarray, li: int) -> float | None:
         """The landmark's solid angle on one face, measured on a magnified tile around it.
@@ -484,14 +568,14 @@ class CubeMapRenderer(SegmentationRenderer):
         s = 2.0 / P
         i0 = int(np.clip(math.floor((x.min() + 1.0) / s) - 1, 0, P - T))
         j0 = int(np.clip(math.floor((1.0 - y.max()) / s) - 1, 0, P - T))
-        ids = self.render_ids(
-            pose, intrinsics=(P / 2.0, P / 2.0, P / 2.0 - i0, P / 2.0 - j0), only=li
+        seen = self.render_landmark_mask(
+            pose, li, intrinsics=(P / 2.0, P / 2.0, P / 2.0 - i0, P / 2.0 - j0)
         )
         self.tiles_rendered += 1
         x_edges = -1.0 + (i0 + np.arange(T + 1)) * s
         y_edges = 1.0 - (j0 + np.arange(T + 1)) * s
         weights = pixel_solid_angles_sr(x_edges, y_edges)
-        return float(weights[ids == li + 1].sum())
+        return float(weights[seen].sum())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -604,9 +688,7 @@ def build_render_visibility_grid(
     free = np.asarray(navgrid.free, dtype=bool)
     ny, nx = free.shape
     n_landmarks = len(scenario.landmarks)
-    arrays = SceneArrays.from_mesh(
-        mesh=scenario.mesh, face_landmark=scenario.face_landmark, n_landmarks=n_landmarks
-    )
+    arrays = SceneArrays.from_scenario(scenario)
     X, Y = navgrid.centers()
     iy, ix = np.nonzero(free)
     xy = np.column_stack([np.asarray(X)[iy, ix], np.asarray(Y)[iy, ix]])

@@ -108,6 +108,46 @@ class Landmark:
         return np.asarray(self.mesh.bounds.mean(axis=0), dtype=float)
 
 
+@dataclass(frozen=True)
+class FaceLandmarks:
+    """The landmarks holding each face of a merged mesh; a face may belong to several.
+
+    Faces are sorted into groups, one per distinct set of landmarks (a group landmark and its
+    members share the members' faces): ``face_group[f]`` is the group of face f (-1: a face of
+    no landmark, i.e. an occluder) and ``groups[g, l]`` says whether group g belongs to l.
+    A ray whose first hit is face f counts for every landmark of its group.
+    """
+
+    face_group: np.ndarray  # int32[F]
+    groups: np.ndarray  # bool[G, L]
+
+    @property
+    def n_landmarks(self) -> int:
+        return int(self.groups.shape[1])
+
+    def group_lut(self) -> np.ndarray:
+        """bool[G + 1, L]: ``groups`` with a last all-False row, so ``lut[face_group]`` works
+        for occluder faces (-1) too."""
+        return np.concatenate([self.groups, np.zeros((1, self.n_landmarks), dtype=bool)])
+
+    def face_mask(self, landmark: int) -> np.ndarray:
+        """bool[F]: the faces of one landmark."""
+        return np.asarray(self.group_lut()[self.face_group, landmark])
+
+    def occluder_mask(self) -> np.ndarray:
+        """bool[F]: the faces of no landmark."""
+        return np.asarray(self.face_group < 0)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"face_group": self.face_group, "groups": self.groups}
+
+    @classmethod
+    def single(cls, face_landmark: np.ndarray, n_landmarks: int) -> FaceLandmarks:
+        """From one owner per face (landmark index or -1): each landmark its own group."""
+        owner = np.asarray(face_landmark, dtype=np.int32)
+        return cls(face_group=owner, groups=np.eye(n_landmarks, dtype=bool))
+
+
 @dataclass
 class Scenario:
     """A loaded scenario: spec, geometry in the scenario frame, and landmark ownership of faces."""
@@ -180,17 +220,23 @@ class Scenario:
         return _merge(list(self.node_meshes.values()))
 
     @cached_property
-    def face_landmark(self) -> np.ndarray:
-        """For each face of :attr:`mesh`, the index of the landmark owning it, or -1."""
-        owner_of_node = {}
+    def face_landmarks(self) -> FaceLandmarks:
+        """Which landmarks hold each face of :attr:`mesh` (INTERFACES.md: a face belongs to
+        every landmark that names its node, so a group and its members all count a hit)."""
+        holders: dict[str, list[int]] = {}
         for lm in self.landmarks:
             for node in self._landmark_nodes[lm.name]:
-                owner_of_node[node] = lm.index
-        parts = [
-            np.full(len(m.faces), owner_of_node.get(node, -1), dtype=np.int32)
-            for node, m in self.node_meshes.items()
-        ]
-        return np.concatenate(parts)
+                holders.setdefault(node, []).append(lm.index)
+        group_of: dict[tuple[int, ...], int] = {}
+        parts = []
+        for node, m in self.node_meshes.items():
+            key = tuple(sorted(holders.get(node, ())))
+            g = -1 if not key else group_of.setdefault(key, len(group_of))
+            parts.append(np.full(len(m.faces), g, dtype=np.int32))
+        groups = np.zeros((len(group_of), len(self.landmarks)), dtype=bool)
+        for key, g in group_of.items():
+            groups[g, list(key)] = True
+        return FaceLandmarks(face_group=np.concatenate(parts), groups=groups)
 
     @cached_property
     def _landmark_nodes(self) -> dict[str, list[str]]:

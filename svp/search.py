@@ -9,6 +9,7 @@ is then an argmin and the propagation a traversal over state indices.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -21,10 +22,10 @@ from svp.constraints import (
     STAGE_GUIDE_VISIBILITY,
     STAGE_NAMES,
     STAGE_OK,
+    STAGE_SIDE_BY_SIDE,
     STAGE_TIME,
     STAGE_VISITOR_VISIBILITY,
     Ring,
-    bodies_clear,
     elevation_rad,
     ring_for,
     visitor_threshold,
@@ -52,7 +53,8 @@ class Problem:
     resolution_m: float
     floor_z: float
     free: np.ndarray
-    d_guide_m: np.ndarray
+    d_guide_m: np.ndarray  # from the guide's start: T_Guide
+    d_base_m: np.ndarray  # from the guide's base: the range D_max and T_Return
     d_visitor_m: np.ndarray
     d_destination_m: np.ndarray  # [D, ny, nx]
     guide_score: np.ndarray  # [L, ny, nx] at the guide's eye height
@@ -108,10 +110,13 @@ class Evaluation:
     visitor_cell: np.ndarray  # int[S], flat, -1 off the map
     offset: np.ndarray  # int[S]
     expandable: np.ndarray  # bool[S]: free, reachable and within time with the quickest route
-    cost: np.ndarray  # float[S]
+    cost: np.ndarray  # float[S]: on the grid's scores, before the ray re-measurement
     entry: np.ndarray  # int[S], -1 where no landmark is valid
     stage: np.ndarray  # int[S]: furthest constraint stage any landmark reached
     visitor_valid: np.ndarray  # bool[S]
+    pair_state: np.ndarray  # int[P]: every (state, entry) pair valid on the grid ...
+    pair_entry: np.ndarray  # int[P]
+    pair_cost: np.ndarray  # float[P]: ... and its eq. (1) cost
     free_cells: int
     out_of_range_cells: int
 
@@ -119,10 +124,15 @@ class Evaluation:
     def states_evaluated(self) -> int:
         return int(np.count_nonzero(self.visitor_valid))
 
-    def terms(self, state: int, entry: int) -> CostTerms:
-        """Eq. (1) for one (state, entry): the terms reported in the result."""
+    def terms(self, state: int, entry: int, *, visitor_score: float | None = None) -> CostTerms:
+        """Eq. (1) for one (state, entry): the terms reported in the result (``visitor_score``:
+        the re-measured one, before acuity, instead of the grid's)."""
         return _cost_of(
-            self.problem, self.guide_cell[[state]], self.visitor_cell[[state]], np.array([entry])
+            self.problem,
+            self.guide_cell[[state]],
+            self.visitor_cell[[state]],
+            np.array([entry]),
+            visitor_score=None if visitor_score is None else np.array([visitor_score]),
         )
 
     def _best_scores(self) -> tuple[float, int, float, int]:
@@ -147,8 +157,10 @@ class Evaluation:
                     v_score, v_lm = best_v, int(lm)
         return g_score, g_lm, v_score, v_lm
 
-    def reason(self) -> str:
-        """Which constraint ruled out what, for a no_solution answer."""
+    def reason(self, *, remeasured: int = 0) -> str:
+        """Which constraint ruled out what, for a no_solution answer: the headline names the
+        furthest constraint any state reached (the one that bound), then the counts.
+        ``remeasured``: how many grid-valid candidates the ray re-measurement rejected."""
         p = self.problem
         counts = np.bincount(self.stage[self.visitor_valid], minlength=STAGE_OK + 1)
         parts = [f"{counts[i]} by {STAGE_NAMES[i]}" for i in range(STAGE_OK) if counts[i]]
@@ -167,44 +179,144 @@ class Evaluation:
         walls = int(np.count_nonzero(~self.visitor_valid))
         ruled = "; ".join(parts) if parts else "none"
         hint = f" ({'; '.join(hints)})" if hints else ""
+        reached = int(self.stage[self.visitor_valid].max()) if self.states_evaluated else -1
         return (
-            f"no state within range {p.guide_model.max_range_m:g} m where both see a landmark: "
-            f"of {self.states_evaluated} states, ruled out {ruled}{hint}; the visitor cell was "
-            f"blocked or unreachable in {walls} more; {self.out_of_range_cells} of "
+            f"{self._headline(reached, remeasured)}: of {self.states_evaluated} states within "
+            f"range {p.guide_model.max_range_m:g} m, ruled out {ruled}{hint}; the visitor cell "
+            f"was blocked or unreachable in {walls} more; {self.out_of_range_cells} of "
             f"{self.free_cells} free guide cells are out of range"
+        )
+
+    def _headline(self, reached: int, remeasured: int) -> str:
+        p = self.problem
+        pr = p.params
+        if reached < 0:
+            return "no state within range: every visitor cell is blocked or unreachable"
+        if reached == STAGE_GUIDE_VISIBILITY:
+            return "no placement within range where the robot sees a landmark well enough"
+        if reached == STAGE_VISITOR_VISIBILITY:
+            return "no placement where both the robot and the visitor see a landmark"
+        if reached == STAGE_ELEVATION:
+            return "the landmarks both see are too high for the robot to point at"
+        if reached == STAGE_TIME:
+            return f"every placement where both see a landmark takes longer than {pr.t_max_s:g} s"
+        if reached == STAGE_SIDE_BY_SIDE:
+            return (
+                "no placement where both see a landmark lets them stand side by side (angle at "
+                f"the visitor {np.degrees(pr.side_by_side_angle_rad):.0f} +- "
+                f"{np.degrees(pr.side_by_side_tolerance_rad):.0f} deg)"
+            )
+        return (
+            f"the {remeasured} best placements re-measured with rays each had the landmark "
+            "hidden by the other's body or seen too little at the true eye heights"
         )
 
 
 @dataclass(frozen=True)
 class SearchOutcome:
-    """The best state a search found (None: no valid state among those it explored)."""
+    """The best state a search found on the grid (None: no valid state among those it
+    explored), and which states it explored (None: all of them)."""
 
     search: SearchName
     state: int | None
     entry: int | None
     cost: float
     states_explored: int
+    explored: np.ndarray | None = None  # bool[S]
+
+
+#: (pair states int[n], pair entries int[n]) -> bool[n]: does each pass the re-measurement?
+#: Also returns the re-measured visitor scores float[n] (before acuity) for the cost.
+Verifier = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The placement chosen after the re-measurement (state None: no candidate passed)."""
+
+    state: int | None
+    entry: int | None
+    visitor_score: float | None  # re-measured, before acuity
+    rejected: int  # candidates ranked better that failed the re-measurement
+    remeasured: int  # candidates re-measured in all
+
+
+#: Sizes of the successive batches of candidates re-measured together.
+_BATCHES = (4, 16, 64, 256, 1024, 4096)
+
+
+def choose(
+    ev: Evaluation, outcome: SearchOutcome, verify: Verifier, *, max_candidates: int
+) -> Choice:
+    """Walk down the ranking of the (state, entry) pairs the search explored, best first, and
+    keep the first batch holding a pair that passes ``verify``; within it, the cheapest pair
+    by eq. (1) with its re-measured visitor score. At most ``max_candidates`` are re-measured.
+    """
+    pairs = np.arange(len(ev.pair_state))
+    if outcome.explored is not None:
+        pairs = pairs[outcome.explored[ev.pair_state]]
+    cost = ev.pair_cost[pairs]
+    limit = min(len(pairs), max_candidates)
+    done, batch_no = 0, 0
+    while done < limit:
+        size = _BATCHES[min(batch_no, len(_BATCHES) - 1)]
+        batch_no += 1
+        end = min(limit, done + size)
+        if end < len(cost):
+            top = np.argpartition(cost, end - 1)[:end]
+        else:
+            top = np.arange(len(cost))
+        top = top[np.lexsort((top, cost[top]))]  # best first, ties by index: deterministic
+        batch = pairs[top[done:end]]
+        ok, v_score = verify(ev.pair_state[batch], ev.pair_entry[batch])
+        if ok.any():
+            good = np.flatnonzero(ok)
+            recost = [
+                float(
+                    ev.terms(
+                        int(ev.pair_state[batch[i]]),
+                        int(ev.pair_entry[batch[i]]),
+                        visitor_score=float(v_score[i]),
+                    ).cost[0]
+                )
+                for i in good
+            ]
+            i = int(good[int(np.argmin(recost))])
+            return Choice(
+                state=int(ev.pair_state[batch[i]]),
+                entry=int(ev.pair_entry[batch[i]]),
+                visitor_score=float(v_score[i]),
+                rejected=done + i - int(np.count_nonzero(ok[:i])),
+                remeasured=end,
+            )
+        done = end
+    return Choice(state=None, entry=None, visitor_score=None, rejected=done, remeasured=done)
 
 
 def _cost_of(
-    problem: Problem, gcell: np.ndarray, vcell: np.ndarray, entry: np.ndarray
+    problem: Problem,
+    gcell: np.ndarray,
+    vcell: np.ndarray,
+    entry: np.ndarray,
+    *,
+    visitor_score: np.ndarray | None = None,
 ) -> CostTerms:
     p = problem
     w = CostWeights.from_models(params=p.params, guide=p.guide_model, visitor=p.visitor_model)
     lm = p.entry_landmark[entry]
-    d_g = p.d_guide_m.ravel()[gcell]
+    if visitor_score is None:
+        visitor_score = p.visitor_score.reshape(len(p.visitor_score), -1)[lm, vcell]
     return eq1_cost(
         w=w,
-        d_guide_m=d_g,
+        d_guide_m=p.d_guide_m.ravel()[gcell],
         d_visitor_m=p.d_visitor_m.ravel()[vcell],
         d_destination_m=p.d_destination_m.reshape(len(p.d_destination_m), -1)[
             p.entry_destination[entry], vcell
         ],
-        d_return_m=d_g,
+        d_return_m=p.d_base_m.ravel()[gcell],
         route_duration_s=p.entry_duration_s[entry],
         route_complexity=p.entry_complexity[entry],
-        visitor_score=p.visitor_score.reshape(len(p.visitor_score), -1)[lm, vcell]
-        * p.visitor_model.acuity,
+        visitor_score=np.asarray(visitor_score) * p.visitor_model.acuity,
         guide_eye=p.eyes(gcell, p.guide_model.eye_height_m),
         visitor_eye=p.eyes(vcell, p.visitor_model.eye_height_m),
         landmark_center=p.landmark_center[lm],
@@ -212,10 +324,14 @@ def _cost_of(
 
 
 def in_range(problem: Problem) -> np.ndarray:
-    """Guide cells allowed by the range constraint d_g < D_max (the start cell always is)."""
-    d = problem.d_guide_m
+    """Guide cells allowed by the range constraint: a path shorter than D_max from the base
+    (the base cell always is), reachable from where the guide stands now."""
+    d = problem.d_base_m
     return np.asarray(
-        problem.free & np.isfinite(d) & ((d < problem.guide_model.max_range_m) | (d == 0))
+        problem.free
+        & np.isfinite(d)
+        & np.isfinite(problem.d_guide_m)
+        & ((d < problem.guide_model.max_range_m) | (d == 0))
     )
 
 
@@ -227,6 +343,7 @@ def evaluate(problem: Problem) -> Evaluation:
     K = ring.size
     free = p.free.ravel()
     d_g_all = p.d_guide_m.ravel()
+    d_b_all = p.d_base_m.ravel()
     d_v_all = p.d_visitor_m.ravel()
     guide_cells = np.flatnonzero(in_range(p))
     G = len(guide_cells)
@@ -244,7 +361,8 @@ def evaluate(problem: Problem) -> Evaluation:
     s_g, s_v = p.guide_model.speed_mps, p.visitor_model.speed_mps
     d_g = d_g_all[gcell]
     t_state = (
-        np.maximum(d_g / s_g, np.where(visitor_valid, d_v_all[vsafe], np.inf) / s_v) + d_g / s_g
+        np.maximum(d_g / s_g, np.where(visitor_valid, d_v_all[vsafe], np.inf) / s_v)
+        + d_b_all[gcell] / s_g
     )
     t_max = p.params.t_max_s
     min_dur = float(np.min(p.entry_duration_s)) if len(p.entry_duration_s) else 0.0
@@ -263,24 +381,25 @@ def evaluate(problem: Problem) -> Evaluation:
 
     # [E, S] stage of each (entry, state): the first failing constraint, in STAGE order
     # (assignments in reverse order, so the earliest failure is the one that stays)
-    st = np.full((E, len(gcell)), STAGE_BODIES, dtype=np.int8)
+    st = np.full((E, len(gcell)), STAGE_SIDE_BY_SIDE, dtype=np.int8)
     st[(t_state[None, :] >= (t_max - p.entry_duration_s)[:, None])] = STAGE_TIME
     st[~dest_ok[p.entry_destination][:, vsafe]] = STAGE_TIME
     st[~np.repeat(elev_ok[lm_of], K, axis=1)] = STAGE_ELEVATION
     st[~(vvis[lm_of][:, vsafe] & visitor_valid[None, :])] = STAGE_VISITOR_VISIBILITY
     st[~np.repeat(gvis[lm_of][:, guide_cells], K, axis=1)] = STAGE_GUIDE_VISIBILITY
     stage = st.max(axis=0).astype(np.int64) if E else np.full(len(gcell), -1, dtype=np.int64)
-    e_idx, s_idx = np.nonzero(st == STAGE_BODIES)
+    e_idx, s_idx = np.nonzero(st == STAGE_SIDE_BY_SIDE)
     del st
 
     cost_s = np.full(len(gcell), np.inf)
     entry_s = np.full(len(gcell), -1, dtype=np.int64)
+    costs = np.zeros(0)
     if len(s_idx):
-        clear, costs = _fast_costs(
+        side_ok, costs = _fast_costs(
             p, ring=ring, guide_cells=guide_cells, vcell=vcell, off=off, s_idx=s_idx, e_idx=e_idx
         )
-        s_idx, e_idx, costs = s_idx[clear], e_idx[clear], costs[clear]
-        stage[s_idx] = STAGE_OK
+        s_idx, e_idx, costs = s_idx[side_ok], e_idx[side_ok], costs[side_ok]
+        stage[s_idx] = STAGE_BODIES  # valid on the grid: the ray re-measurement decides
         np.minimum.at(cost_s, s_idx, costs)
         best = costs == cost_s[s_idx]  # ties: any of the cheapest entries will do
         entry_s[s_idx[best]] = e_idx[best]
@@ -297,6 +416,9 @@ def evaluate(problem: Problem) -> Evaluation:
         entry=entry_s,
         stage=stage,
         visitor_valid=visitor_valid,
+        pair_state=s_idx.astype(np.int64),
+        pair_entry=e_idx.astype(np.int64),
+        pair_cost=costs,
         free_cells=n_free,
         out_of_range_cells=n_free - G,
     )
@@ -312,12 +434,12 @@ def _fast_costs(
     s_idx: np.ndarray,
     e_idx: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Body constraint and eq. (1) for many (state, entry) tuples at once.
+    """Side-by-side window and eq. (1) for many (state, entry) tuples at once.
 
-    Everything that depends on one agent and one landmark (vectors, distances) is computed once
-    per cell and gathered; the triangle's angles come from its sides. Bodies are first tested in
-    2D (does the sight line's shadow on the floor cross the other's disc?) and only those that
-    do get the exact segment-cylinder test.
+    Everything that depends on one agent and one landmark (distances) is computed once per
+    cell and gathered; the triangle's angles come from its sides. Bodies are not tested here:
+    the ray re-measurement of the best candidates (:func:`choose`) measures what each body
+    really hides, a test on one sight line cannot.
     """
     K = ring.size
     gm, vm, pr = p.guide_model, p.visitor_model, p.params
@@ -325,20 +447,14 @@ def _fast_costs(
     lc = p.landmark_center
     L, G = len(lc), len(guide_cells)
     N = p.shape[0] * p.shape[1]
-    # per (landmark, guide cell) and (landmark, any cell): floor-plane vectors and distances,
-    # flattened so that each tuple needs one index per agent
+    # per (landmark, guide cell) and (landmark, any cell): distances, flattened so that each
+    # tuple needs one index per agent
     gxy = p.cell_xy(guide_cells)
-    gl_x = (lc[:, None, 0] - gxy[None, :, 0]).ravel()
-    gl_y = (lc[:, None, 1] - gxy[None, :, 1]).ravel()
-    gl_h = np.hypot(gl_x, gl_y)
+    gl_h = np.hypot(lc[:, None, 0] - gxy[None, :, 0], lc[:, None, 1] - gxy[None, :, 1]).ravel()
     gl_d = np.hypot(gl_h, np.repeat(lc[:, 2] - g_z, G))
     cxy = p.cell_xy(np.arange(N))
-    vl_x = (lc[:, None, 0] - cxy[None, :, 0]).ravel()
-    vl_y = (lc[:, None, 1] - cxy[None, :, 1]).ravel()
-    vl_h = np.hypot(vl_x, vl_y)
+    vl_h = np.hypot(lc[:, None, 0] - cxy[None, :, 0], lc[:, None, 1] - cxy[None, :, 1]).ravel()
     vl_d = np.hypot(vl_h, np.repeat(lc[:, 2] - v_z, N))
-    off_x = ring.offsets[:, 1].astype(float) * p.resolution_m  # guide -> visitor
-    off_y = ring.offsets[:, 0].astype(float) * p.resolution_m
     gv_d = np.hypot(ring.distances_m, v_z - g_z)
 
     lm = p.entry_landmark[e_idx]
@@ -347,50 +463,31 @@ def _fast_costs(
     vflat = vcell[s_idx]
     gi = lm * G + gp
     vi = lm * N + vflat
-
-    def near_2d(
-        ax: np.ndarray, ay: np.ndarray, sx: np.ndarray, sy: np.ndarray, sl: np.ndarray, r: float
-    ) -> np.ndarray:
-        # distance from point a to the segment 0 -> s, in the floor plane, <= r
-        with np.errstate(invalid="ignore", divide="ignore"):
-            proj = np.where(sl > 1e-9, (ax * sx + ay * sy) / sl, 0.0)
-        pc = np.clip(proj, 0.0, sl)
-        return np.asarray(ax * ax + ay * ay - 2.0 * pc * proj + pc * pc <= r * r + 1e-12)
-
-    ox, oy = off_x[k], off_y[k]
-    guide_near = near_2d(-ox, -oy, vl_x[vi], vl_y[vi], vl_h[vi], gm.body_radius_m)
-    visitor_near = near_2d(ox, oy, gl_x[gi], gl_y[gi], gl_h[gi], vm.body_radius_m)
-    clear = np.ones(len(s_idx), dtype=bool)
-    check = np.flatnonzero(guide_near | visitor_near)
-    if len(check):
-        clear[check] = bodies_clear(
-            guide_eye=p.eyes(guide_cells[gp[check]], gm.eye_height_m),
-            visitor_eye=p.eyes(vflat[check], vm.eye_height_m),
-            landmark_center=lc[lm[check]],
-            floor_z=p.floor_z,
-            guide=gm,
-            visitor=vm,
-            head_clearance_m=pr.head_clearance_m,
-        )
+    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[vi], gl_d[gi])
+    if pr.side_by_side:
+        side_ok = np.abs(a2 - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
+    else:
+        side_ok = np.ones(len(s_idx), dtype=bool)
 
     w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
+    gflat = guide_cells[gp]
     base = eq1_base(
         w=w,
-        d_guide_m=p.d_guide_m.ravel()[guide_cells][gp],
+        d_guide_m=p.d_guide_m.ravel()[gflat],
         d_visitor_m=p.d_visitor_m.ravel()[vflat],
         d_destination_m=p.d_destination_m.reshape(len(p.d_destination_m), -1)[
             p.entry_destination[e_idx], vflat
         ],
+        d_return_m=p.d_base_m.ravel()[gflat],
         route_duration_s=p.entry_duration_s[e_idx],
         route_complexity=p.entry_complexity[e_idx],
         visitor_score=p.visitor_score.reshape(L, -1).ravel()[vi] * vm.acuity,
     )
-    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[vi], gl_d[gi])
-    return clear, base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)
+    return np.asarray(side_ok), base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)
 
 
 def exhaustive(ev: Evaluation) -> SearchOutcome:
-    """The global optimum over every evaluated state."""
+    """The global optimum over every evaluated state (on the grid's scores)."""
     n = ev.states_evaluated
     if not len(ev.cost) or not np.isfinite(ev.cost).any():
         return SearchOutcome("exhaustive", None, None, float("inf"), n)
@@ -437,7 +534,8 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
     A closed state opens its neighbours unless it is blocked (a wall, an unreachable cell) or
     breaks a constraint that only grows outward (range, time with the quickest route). Costs
     were computed once by :func:`evaluate`, so this is a traversal over state indices, one
-    vectorised wave of neighbours at a time; states_explored counts the states closed.
+    vectorised wave of neighbours at a time; states_explored counts the states closed that
+    are states at all (walls, cells out of range and blocked visitor cells are not).
 
     With ``restart_on_improvement`` (the authors' variant) the open set restarts from each new
     best state, at wave granularity: when a wave holds a new best, the rest of that wave goes
@@ -448,7 +546,9 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
     ny, nx = p.shape
     K = ev.ring.size
     if K == 0 or not len(ev.guide_cell):
-        return SearchOutcome(name, None, None, float("inf"), 0)
+        return SearchOutcome(
+            name, None, None, float("inf"), 0, np.zeros(len(ev.guide_cell), dtype=bool)
+        )
     total = ny * nx * K
     dense = ev.guide_cell * K + ev.offset
     s_of = np.full(total, -1, dtype=np.int64)
@@ -494,11 +594,12 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
                 others = nid[nid != wave_best]
                 closed[others] = False
                 frontier = np.array([wave_best], dtype=np.int64)
-    explored = int(np.count_nonzero(seen))
+    explored_mask = seen[dense] & ev.visitor_valid
+    explored = int(np.count_nonzero(explored_mask))
     if not np.isfinite(best_cost):
-        return SearchOutcome(name, None, None, float("inf"), explored)
+        return SearchOutcome(name, None, None, float("inf"), explored, explored_mask)
     s = int(s_of[best_id])
-    return SearchOutcome(name, s, int(ev.entry[s]), best_cost, explored)
+    return SearchOutcome(name, s, int(ev.entry[s]), best_cost, explored, explored_mask)
 
 
 def _seed(ev: Evaluation) -> int:

@@ -91,12 +91,18 @@ class VisibilityGrid:
 
     def solid_angle(self, landmark: str | int, eye_height_m: float) -> np.ndarray:
         """float64 [ny, nx]: linear interpolation between the two precomputed heights around
-        ``eye_height_m``, clamped to the lowest/highest outside them."""
+        ``eye_height_m``. A height outside them is refused, never clamped: a 0.9 m eye does not
+        see what a 1.1 m one does (the planner measures such heights itself)."""
         li = self._layer_index(landmark)
         if not math.isfinite(eye_height_m):
             raise RequestError(f"eye height {eye_height_m} is not a finite number")
         h = self.eye_heights_m
         layers = self.solid_angle_sr[li]
+        if not self.covers(eye_height_m):
+            raise RequestError(
+                f"eye height {eye_height_m:g} m is outside the precomputed layers "
+                f"({h[0]:g}..{h[-1]:g} m)"
+            )
         if eye_height_m <= h[0]:
             return layers[0].astype(np.float64)
         if eye_height_m >= h[-1]:
@@ -104,6 +110,11 @@ class VisibilityGrid:
         j = int(np.searchsorted(h, eye_height_m, side="right"))
         w = (eye_height_m - h[j - 1]) / (h[j] - h[j - 1])
         return (1.0 - w) * layers[j - 1].astype(np.float64) + w * layers[j].astype(np.float64)
+
+    def covers(self, eye_height_m: float) -> bool:
+        """Whether the layers bracket this eye height (within a micrometre)."""
+        h = self.eye_heights_m
+        return bool(h[0] - 1e-6 <= eye_height_m <= h[-1] + 1e-6)
 
     def score(self, landmark: str | int, eye_height_m: float) -> np.ndarray:
         """Visibility score [ny, nx]: 1 = the solid angle of a 10 deg x 10 deg patch."""
@@ -333,7 +344,8 @@ def build_visibility_grid(
             arrays = {
                 "vertices": np.asarray(scenario.mesh.vertices),
                 "faces": np.asarray(scenario.mesh.faces),
-                "face_owner": np.asarray(scenario.face_landmark),
+                "face_group": np.asarray(scenario.face_landmarks.face_group),
+                "groups": np.asarray(scenario.face_landmarks.groups),
                 "landmark_names": tuple(lm.name for lm in scenario.landmarks),
                 "landmark_vertices": [np.asarray(lm.mesh.vertices) for lm in scenario.landmarks],
             }
