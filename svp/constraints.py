@@ -1,4 +1,6 @@
-"""Constraints of §V-B, vectorised: interaction ring, bodies, pointing elevation, thresholds.
+"""Constraints of §V-B, vectorised: interaction ring, pointing elevation, thresholds, stages.
+
+What the bodies hide is measured with rays (svp.bodies, svp.measure), not tested here.
 
 Each function works on whole arrays of candidate states so the searches never loop per cell.
 """
@@ -85,74 +87,6 @@ def ring_for(params: PlannerParams, guide: GuideModel, visitor: VisitorModel, re
             params.collision_distance_m, guide.body_radius_m + visitor.body_radius_m
         ),
     )
-
-
-def segment_hits_cylinder(
-    *,
-    start: np.ndarray,
-    end: np.ndarray,
-    axis_xy: np.ndarray,
-    radius_m: float,
-    bottom_z: float | np.ndarray,
-    top_z: float | np.ndarray,
-) -> np.ndarray:
-    """Whether each segment start->end ([n, 3]) passes through a vertical cylinder ([n, 2] axes).
-
-    Solves |xy(t) - c|^2 <= r^2 for t in [0, 1], then tests the segment's height over that
-    interval against [bottom_z, top_z] (z is linear in t, so its extremes are at the ends).
-    """
-    start = np.asarray(start, dtype=float)
-    end = np.asarray(end, dtype=float)
-    d = end - start
-    f = start[:, :2] - np.asarray(axis_xy, dtype=float)
-    a = np.einsum("ij,ij->i", d[:, :2], d[:, :2])
-    b = 2.0 * np.einsum("ij,ij->i", f, d[:, :2])
-    c = np.einsum("ij,ij->i", f, f) - radius_m**2
-    disc = b * b - 4.0 * a * c
-    vertical = a < 1e-12
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        t0 = np.where(vertical, 0.0, (-b - sq) / (2.0 * a))
-        t1 = np.where(vertical, 1.0, (-b + sq) / (2.0 * a))
-    inside_2d = np.where(vertical, c <= 0.0, disc >= 0.0)
-    lo = np.clip(t0, 0.0, 1.0)
-    hi = np.clip(t1, 0.0, 1.0)
-    overlap = inside_2d & (hi >= lo) & (t1 >= 0.0) & (t0 <= 1.0)
-    z_lo = start[:, 2] + lo * d[:, 2]
-    z_hi = start[:, 2] + hi * d[:, 2]
-    z_min = np.minimum(z_lo, z_hi)
-    z_max = np.maximum(z_lo, z_hi)
-    return np.asarray(overlap & (z_min <= top_z) & (z_max >= bottom_z))
-
-
-def bodies_clear(
-    *,
-    guide_eye: np.ndarray,
-    visitor_eye: np.ndarray,
-    landmark_center: np.ndarray,
-    floor_z: float,
-    guide: GuideModel,
-    visitor: VisitorModel,
-    head_clearance_m: float,
-) -> np.ndarray:
-    """Neither body (a cylinder up to a little above its eyes) hides the landmark from the other."""
-    guide_hides = segment_hits_cylinder(
-        start=visitor_eye,
-        end=landmark_center,
-        axis_xy=guide_eye[:, :2],
-        radius_m=guide.body_radius_m,
-        bottom_z=floor_z,
-        top_z=floor_z + guide.eye_height_m + head_clearance_m,
-    )
-    visitor_hides = segment_hits_cylinder(
-        start=guide_eye,
-        end=landmark_center,
-        axis_xy=visitor_eye[:, :2],
-        radius_m=visitor.body_radius_m,
-        bottom_z=floor_z,
-        top_z=floor_z + visitor.eye_height_m + head_clearance_m,
-    )
-    return np.asarray(~(guide_hides | visitor_hides))
 
 
 def elevation_rad(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ import logging
 import math
 import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,15 +35,17 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, FancyArrowPatch, Polygon, Rectangle
+from matplotlib.patches import Arc, Circle, FancyArrowPatch, Polygon, Rectangle
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from pydantic import ValidationError
 
+from svp.bodies import Cylinders
+from svp.cost import triangle_angles
 from svp.errors import RequestError, SvpError
-from svp.models import VISIBILITY_UNIT_SR, PlanRequest, PlanResult
+from svp.models import VISIBILITY_UNIT_SR, PlannerParams, PlanRequest, PlanResult
 from svp.navgrid import NavGrid
+from svp.raycast import SceneRaycaster
 from svp.render import (
-    CubeMapRenderer,
     RenderUnavailableError,
     SceneArrays,
     SegmentationRenderer,
@@ -356,6 +358,121 @@ def _heading_arrow(ax: Axes, x: float, y: float, yaw: float, colour: str, length
     )
 
 
+@dataclass(frozen=True, kw_only=True)
+class TriangleAngles:
+    """The pointing triangle's angles (paper Fig. 2), 3-D, between the eyes at their heights
+    and the landmark's centre: a1 at the landmark, a2 at the visitor, a3 at the guide."""
+
+    deg: tuple[float, float, float]
+    #: (centre, half-width) of the side-by-side window on a2 in degrees; None when it is off
+    window_deg: tuple[float, float] | None
+
+    @property
+    def shown_deg(self) -> tuple[int, int, int]:
+        """Whole degrees that still sum to 180 (largest remainders rounded up)."""
+        floors = [math.floor(a) for a in self.deg]
+        short = int(round(180.0 - sum(floors)))
+        order = sorted(range(3), key=lambda i: self.deg[i] - floors[i], reverse=True)
+        for i in order[: max(0, min(3, short))]:
+            floors[i] += 1
+        return (floors[0], floors[1], floors[2])
+
+    @property
+    def a2_in_window(self) -> bool | None:
+        if self.window_deg is None:
+            return None
+        centre, tolerance = self.window_deg
+        return abs(self.deg[1] - centre) <= tolerance + 1e-9
+
+    def texts(self) -> tuple[str, str, str]:
+        """The labels, e.g. "a1 34°", "a2 82° (in window 80±15°)", "a3 64°"."""
+        a1, a2, a3 = self.shown_deg
+        second = f"a2 {a2}°"
+        if self.window_deg is not None:
+            where = "in" if self.a2_in_window else "outside"
+            centre, tolerance = self.window_deg
+            second += f" ({where} window {centre:.0f}±{tolerance:.0f}°)"
+        return (f"a1 {a1}°", second, f"a3 {a3}°")
+
+
+def pointing_triangle_angles(
+    scenario: Scenario, request: PlanRequest, result: PlanResult
+) -> TriangleAngles | None:
+    """The angles of the planned placement's pointing triangle (None without a placement)."""
+    if result.status != "ok" or result.guide is None or result.visitor is None:
+        return None
+    if result.landmark is None:
+        return None
+    floor = scenario.floor_z
+    guide_eye = np.array([result.guide.x, result.guide.y, floor + request.guide_model.eye_height_m])
+    visitor_eye = np.array(
+        [result.visitor.x, result.visitor.y, floor + request.visitor_model.eye_height_m]
+    )
+    centre = scenario.landmark(result.landmark).center
+    a1, a2, a3 = (float(np.degrees(a)) for a in triangle_angles(guide_eye, visitor_eye, centre))
+    params: PlannerParams = request.params
+    window = None
+    if getattr(params, "side_by_side", True):
+        window = (
+            math.degrees(getattr(params, "side_by_side_angle_rad", math.radians(80.0))),
+            math.degrees(getattr(params, "side_by_side_tolerance_rad", math.radians(15.0))),
+        )
+    return TriangleAngles(deg=(a1, a2, a3), window_deg=window)
+
+
+#: The triangle's corners in TriangleAngles order.
+_CORNERS = ("landmark", "visitor", "guide")
+
+
+def draw_triangle_angles(
+    ax: Axes,
+    corners_xy: Sequence[tuple[float, float]],
+    angles: TriangleAngles,
+    *,
+    at: Collection[str] = _CORNERS,
+) -> list[Label]:
+    """An arc in each corner named in ``at`` (of ``corners_xy``: landmark, visitor, guide, on
+    the map) and its label to place; the values are the 3-D angles, the arcs their corners."""
+    pts = np.asarray(corners_xy, dtype=float)
+    labels = []
+    for i, (name, text) in enumerate(zip(_CORNERS, angles.texts(), strict=True)):
+        if name not in at:
+            continue
+        others = pts[[j for j in range(3) if j != i]] - pts[i]
+        lengths = np.linalg.norm(others, axis=1)
+        if lengths.min() < 1e-6:
+            continue
+        t = np.degrees(np.arctan2(others[:, 1], others[:, 0]))
+        sweep = (t[1] - t[0]) % 360.0
+        start = t[0] if sweep <= 180.0 else t[1]
+        sweep = sweep if sweep <= 180.0 else 360.0 - sweep
+        radius = 0.3 * float(lengths.min())
+        ax.add_patch(
+            Arc(
+                (float(pts[i, 0]), float(pts[i, 1])),
+                2.0 * radius,
+                2.0 * radius,
+                theta1=float(start),
+                theta2=float(start + sweep),
+                color=POINTED_COLOUR,
+                lw=1.6,
+                zorder=8,
+            )
+        )
+        mid = math.radians(float(start + sweep / 2.0))
+        outside = i == 1 and angles.a2_in_window is False
+        labels.append(
+            Label(
+                text=text,
+                x=float(pts[i, 0] + radius * math.cos(mid)),
+                y=float(pts[i, 1] + radius * math.sin(mid)),
+                colour=POINTED_COLOUR,
+                bold=outside,
+            )
+        )
+    return labels
+
+
 def draw_plan(
     ax: Axes,
     *,
@@ -364,8 +481,10 @@ def draw_plan(
     request: PlanRequest,
     result: PlanResult,
     arrow_m: float | None = None,
+    angles_at: Collection[str] = _CORNERS,
 ) -> list[Label]:
-    """Everything of the plan on one map axes; returns the landmark labels to place last."""
+    """Everything of the plan on one map axes; returns the labels to place last (landmarks,
+    the pointing triangle's angles at the corners named in ``angles_at``)."""
     g0, v0 = request.guide.as_tuple(), request.visitor.as_tuple()
     dest = request.destination.as_tuple()
     route = _chosen_route(request, result)
@@ -439,6 +558,13 @@ def draw_plan(
                     label=f"pointing triangle ({pointed})",
                 )
             )
+            angles = pointing_triangle_angles(scenario, request, result)
+            if angles is not None:
+                angle_labels = draw_triangle_angles(
+                    ax, [(float(c[0]), float(c[1])), vp, gp], angles, at=angles_at
+                )
+                first = 1 if labels and labels[0].text == pointed else 0
+                labels[first:first] = angle_labels  # right after the pointed landmark
         ax.scatter(
             *gp,
             s=110,
@@ -530,7 +656,14 @@ def write_plan_picture(
         axes = [fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])]
     span = max(xmax - xmin, ymax - ymin)
     panels: list[tuple[Axes, list[Label]]] = []
-    labels = draw_plan(axes[0], scenario=scenario, navgrid=navgrid, request=request, result=result)
+    labels = draw_plan(
+        axes[0],
+        scenario=scenario,
+        navgrid=navgrid,
+        request=request,
+        result=result,
+        angles_at=_CORNERS if box is None else _corners_outside(scenario, result, box),
+    )
     _add_scale_bar(axes[0], span)
     panels.append((axes[0], labels))
     if box is not None:
@@ -562,7 +695,10 @@ def write_plan_picture(
         panels.append((close, labels))
     handles, names = axes[0].get_legend_handles_labels()
     fig.legend(handles, names, loc="outside lower center", ncols=4, fontsize=9, frameon=False)
-    fig.suptitle(_plan_title(request, result), fontsize=11)
+    fig.suptitle(
+        _plan_title(request, result, pointing_triangle_angles(scenario, request, result)),
+        fontsize=11,
+    )
     _finish_with_labels(fig, panels)
     fig.savefig(path, bbox_inches="tight")
     return path
@@ -584,7 +720,24 @@ def _chosen_route(request: PlanRequest, result: PlanResult) -> Any:
     return None
 
 
-def _plan_title(request: PlanRequest, result: PlanResult) -> str:
+def _corners_outside(
+    scenario: Scenario, result: PlanResult, box: tuple[float, float, float, float]
+) -> list[str]:
+    """The triangle's corners that a close-up over ``box`` does not show."""
+    if result.guide is None or result.visitor is None or result.landmark is None:
+        return []
+    c = scenario.landmark(result.landmark).center
+    corners = ((float(c[0]), float(c[1])), result.visitor.as_tuple(), result.guide.as_tuple())
+    return [
+        name
+        for name, (x, y) in zip(_CORNERS, corners, strict=True)
+        if not (box[0] <= x <= box[2] and box[1] <= y <= box[3])
+    ]
+
+
+def _plan_title(
+    request: PlanRequest, result: PlanResult, angles: TriangleAngles | None = None
+) -> str:
     if result.status != "ok":
         reason = result.reason or "no reason given"
         return f"No solution: {_wrap(reason, 90)}"
@@ -592,7 +745,13 @@ def _plan_title(request: PlanRequest, result: PlanResult) -> str:
     terms = ", ".join(f"{k} {result.cost_terms[k]:.1f}" for k in shown)
     guiding = "guiding" if result.guiding else "no guiding"
     cost = f"{result.cost:.2f}" if result.cost is not None else "?"
-    return f"Point at {result.landmark} ({guiding}); cost {cost}\n{_wrap(terms, 130)}"
+    title = f"Point at {result.landmark} ({guiding}); cost {cost}\n{_wrap(terms, 130)}"
+    if angles is not None:
+        a1, a2, a3 = angles.texts()
+        title += (
+            f"\npointing triangle: {a1} at the landmark, {a2} at the visitor, {a3} at the guide"
+        )
+    return title
 
 
 def _wrap(text: str, width: int) -> str:
@@ -607,13 +766,38 @@ def _wrap(text: str, width: int) -> str:
 
 @dataclass(frozen=True, kw_only=True)
 class Body:
-    """Another agent drawn in a colour view: a cylinder with a head."""
+    """Another agent as the planner models it (:mod:`svp.bodies`): a solid cylinder from the
+    floor to ``head_clearance_m`` above its eyes, hiding what lies behind it."""
 
     x: float
     y: float
     radius_m: float
-    height_m: float
+    eye_height_m: float
+    head_clearance_m: float
     rgba: tuple[float, float, float, float]
+
+    @property
+    def height_m(self) -> float:
+        """Top of the cylinder above the floor."""
+        return self.eye_height_m + self.head_clearance_m
+
+    def blocker(self, floor_z: float) -> Cylinders:
+        """The planner's cylinder of this body (one row)."""
+        return Cylinders.standing(
+            xy=np.array([[self.x, self.y]]),
+            radius_m=self.radius_m,
+            floor_z=floor_z,
+            eye_height_m=self.eye_height_m,
+            head_clearance_m=self.head_clearance_m,
+        )
+
+    def mesh(self, floor_z: float, *, z0: float = 0.0, z1: float | None = None) -> trimesh.Trimesh:
+        """The cylinder (or its slice between ``z0`` and ``z1`` above the floor) as triangles:
+        64 sides, within 0.12 % of the true radius."""
+        top = self.height_m if z1 is None else z1
+        c = trimesh.creation.cylinder(radius=self.radius_m, height=top - z0, sections=64)
+        c.apply_translation([self.x, self.y, floor_z + (z0 + top) / 2.0])
+        return c
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -623,6 +807,8 @@ class View:
     title: str
     eye: np.ndarray  # float[3]
     bodies: tuple[Body, ...]
+    #: the score the planner asks of these eyes (None: not said)
+    threshold: float | None = None
 
 
 def _uniform_colour(mesh: trimesh.Trimesh) -> tuple[float, float, float, float] | None:
@@ -652,13 +838,16 @@ def _uniform_colour(mesh: trimesh.Trimesh) -> tuple[float, float, float, float] 
 
 def _role_colours(scenario: Scenario) -> dict[str, tuple[float, float, float, float]]:
     """A colour for each mesh node: its own, else floor / wall / a landmark palette colour."""
-    # Scenario.mesh is the nodes concatenated in order: each node's first face tells its owner
+    # Scenario.mesh is the nodes concatenated in order: each node's first face tells its
+    # landmarks; a node of several landmarks (a group and its members) takes the first's colour
+    faces = scenario.face_landmarks
     owner: dict[str, int] = {}
     first_face = 0
     for node, mesh in scenario.node_meshes.items():
-        index = int(scenario.face_landmark[first_face])
-        if index >= 0:
-            owner[node] = index
+        group = int(faces.face_group[first_face]) if len(mesh.faces) else -1
+        holders = np.flatnonzero(faces.groups[group]) if group >= 0 else np.zeros(0, int)
+        if len(holders):
+            owner[node] = int(holders[0])
         first_face += len(mesh.faces)
     out: dict[str, tuple[float, float, float, float]] = {}
     for node, mesh in scenario.node_meshes.items():
@@ -684,11 +873,7 @@ class ViewRenderer:
         self.scenario = scenario
         self.width_px = width_px
         self.height_px = height_px
-        self._arrays = SceneArrays.from_mesh(
-            mesh=scenario.mesh,
-            face_landmark=scenario.face_landmark,
-            n_landmarks=len(scenario.landmarks),
-        )
+        self._arrays = SceneArrays.from_scenario(scenario)
         self._static_meshes = self._merged_by_colour()
         self._seg: dict[float, SegmentationRenderer] = {}  # by field of view
 
@@ -712,17 +897,24 @@ class ViewRenderer:
         return meshes
 
     def _body_mesh(self, body: Body) -> Any:
+        """The body's cylinder in its colour, with a light band at its eyes (same outline)."""
         pr = self._pyrender
-        torso_h = max(0.2, body.height_m - 2.0 * 0.12)
-        torso = trimesh.creation.cylinder(radius=body.radius_m * 0.8, height=torso_h)
-        torso.apply_translation([body.x, body.y, self.scenario.floor_z + torso_h / 2.0])
-        head = trimesh.creation.icosphere(subdivisions=2, radius=0.12)
-        head.apply_translation([body.x, body.y, self.scenario.floor_z + body.height_m - 0.12])
-        both = trimesh.util.concatenate([torso, head])
-        material = pr.MetallicRoughnessMaterial(
-            baseColorFactor=body.rgba, metallicFactor=0.0, roughnessFactor=0.7
-        )
-        return pr.Mesh.from_trimesh(both, material=material, smooth=False)
+        floor = self.scenario.floor_z
+        band = min(0.04, body.head_clearance_m, body.eye_height_m / 2.0)
+        cuts = [0.0, body.eye_height_m - band, body.eye_height_m + band, body.height_m]
+        light = tuple(0.55 + 0.45 * c for c in body.rgba[:3]) + (1.0,)
+        primitives = []
+        for k, (z0, z1) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
+            if z1 - z0 < 1e-6:
+                continue
+            material = pr.MetallicRoughnessMaterial(
+                baseColorFactor=light if k == 1 else body.rgba,
+                metallicFactor=0.0,
+                roughnessFactor=0.7,
+            )
+            part = body.mesh(floor, z0=z0, z1=z1)
+            primitives += pr.Mesh.from_trimesh(part, material=material, smooth=False).primitives
+        return pr.Mesh(primitives=primitives)
 
     def fov_for(self, eye: np.ndarray, target_index: int) -> float:
         """A vertical field of view that holds the whole landmark, between 50° and 90°."""
@@ -737,7 +929,11 @@ class ViewRenderer:
     def render(
         self, *, eye: np.ndarray, target_index: int, bodies: Sequence[Body]
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """(rgb uint8[h, w, 3], landmark mask bool[h, w], yfov) looking at the landmark."""
+        """(rgb uint8[h, w, 3], landmark mask bool[h, w], yfov) looking at the landmark.
+
+        The bodies stand in both renders: the mask is what of the landmark these eyes see
+        with the other agent's cylinder hiding what lies behind it, as the planner counts it.
+        """
         pr = self._pyrender
         lm = self.scenario.landmarks[target_index]
         yfov = round(self.fov_for(eye, target_index), 4)
@@ -776,7 +972,9 @@ class ViewRenderer:
                 znear_m=0.05,
             )
             self._seg[yfov] = seg
-        mask = seg.render_ids(pose) == target_index + 1
+        mask = seg.render_landmark_mask(
+            pose, target_index, occluders=[b.mesh(self.scenario.floor_z) for b in bodies]
+        )
         return np.asarray(rgb), mask, yfov
 
 
@@ -850,21 +1048,46 @@ def draw_view(
     ax.set_title(title, fontsize=10)
 
 
-def _score_text(renderer: Any, eye: np.ndarray, index: int) -> str:
-    sr = float(renderer.solid_angles_sr(eye)[index])
-    return f"visibility {sr / VISIBILITY_UNIT_SR:.2f} ({sr:.4f} sr)"
+#: Rays of a view's score when the request does not say (PlannerParams.verification_rays).
+VIEW_SCORE_RAYS = 1024
+
+
+def view_solid_angle_sr(
+    raycaster: SceneRaycaster, view: View, landmark_index: int, *, floor_z: float, rays: int
+) -> float:
+    """The landmark's visible solid angle (sr) from the view's eyes, as the planner measures
+    it: the same rays, each body in the view a cylinder stopping them (one at most)."""
+    if len(view.bodies) > 1:
+        raise ValueError("a view's score counts one body at most")
+    blockers = view.bodies[0].blocker(floor_z) if view.bodies else None
+    eye = np.asarray(view.eye, dtype=float).reshape(1, 3)
+    return float(
+        raycaster.landmark_solid_angles(eye, landmark_index, rays=rays, blockers=blockers)[0]
+    )
+
+
+def _score_text(sr: float, view: View, body_name: str | None) -> str:
+    text = f"visibility {sr / VISIBILITY_UNIT_SR:.2f} ({sr:.4f} sr)"
+    if body_name is not None:
+        text += f", {body_name}'s body occluding"
+    if view.threshold is not None:
+        text += f"; needs ≥ {view.threshold:.2f}"
+    return text
 
 
 def write_views_picture(
     path: Path,
     *,
     views_renderer: ViewRenderer,
-    cube: Any,
+    raycaster: SceneRaycaster,
     views: Sequence[View],
     landmark_index: int,
     heading: str,
+    body_name: str | None = None,
+    rays: int = VIEW_SCORE_RAYS,
 ) -> Path:
-    """One row of perspective views toward the landmark, side by side."""
+    """One row of perspective views toward the landmark, side by side; each view's score is
+    measured with ``rays`` rays, its body (``body_name``: whose) occluding."""
     name = views_renderer.scenario.landmarks[landmark_index].name
     fig = Figure(figsize=(6.4 * len(views), 5.6), dpi=100, layout="constrained")
     for k, view in enumerate(views):
@@ -881,7 +1104,14 @@ def write_views_picture(
             width_px=views_renderer.width_px,
             height_px=views_renderer.height_px,
         )
-        title = f"{view.title}\n{_score_text(cube, view.eye, landmark_index)}"
+        sr = view_solid_angle_sr(
+            raycaster,
+            view,
+            landmark_index,
+            floor_z=views_renderer.scenario.floor_z,
+            rays=rays,
+        )
+        title = f"{view.title}\n{_score_text(sr, view, body_name if view.bodies else None)}"
         draw_view(ax, rgb=rgb, mask=mask, title=title, landmark_name=name, hidden_box_px=box)
     fig.suptitle(heading, fontsize=12)
     fig.savefig(path, bbox_inches="tight")
@@ -1003,17 +1233,30 @@ def _views(
     """The visitor's and the guide's views: initial and, with a solution, planned."""
     vm, gm = request.visitor_model, request.guide_model
     floor = scenario.floor_z
+    clearance = request.params.head_clearance_m
     visitor_rgba = (0.10, 0.59, 0.25, 1.0)
     guide_rgba = (0.12, 0.37, 0.75, 1.0)
+    visitor_needs = request.params.v_min_visitor / vm.acuity
+    guide_needs = request.params.v_min_guide
 
     def guide_body(x: float, y: float) -> Body:
         return Body(
-            x=x, y=y, radius_m=gm.body_radius_m, height_m=gm.eye_height_m + 0.12, rgba=guide_rgba
+            x=x,
+            y=y,
+            radius_m=gm.body_radius_m,
+            eye_height_m=gm.eye_height_m,
+            head_clearance_m=clearance,
+            rgba=guide_rgba,
         )
 
     def visitor_body(x: float, y: float) -> Body:
         return Body(
-            x=x, y=y, radius_m=vm.body_radius_m, height_m=vm.eye_height_m + 0.12, rgba=visitor_rgba
+            x=x,
+            y=y,
+            radius_m=vm.body_radius_m,
+            eye_height_m=vm.eye_height_m,
+            head_clearance_m=clearance,
+            rgba=visitor_rgba,
         )
 
     g0, v0 = request.guide, request.visitor
@@ -1022,6 +1265,7 @@ def _views(
             title=f"visitor, initial position ({v0.x:.1f}, {v0.y:.1f}), eyes {vm.eye_height_m:g} m",
             eye=np.array([v0.x, v0.y, floor + vm.eye_height_m]),
             bodies=(guide_body(g0.x, g0.y),),
+            threshold=visitor_needs,
         )
     ]
     guide_views = [
@@ -1029,6 +1273,7 @@ def _views(
             title=f"robot, initial position ({g0.x:.1f}, {g0.y:.1f}), eyes {gm.eye_height_m:g} m",
             eye=np.array([g0.x, g0.y, floor + gm.eye_height_m]),
             bodies=(visitor_body(v0.x, v0.y),),
+            threshold=guide_needs,
         )
     ]
     if result.status == "ok" and result.guide is not None and result.visitor is not None:
@@ -1038,6 +1283,7 @@ def _views(
                 title=f"visitor, planned position ({v.x:.1f}, {v.y:.1f})",
                 eye=np.array([v.x, v.y, floor + vm.eye_height_m]),
                 bodies=(guide_body(g.x, g.y),),
+                threshold=visitor_needs,
             )
         )
         guide_views.append(
@@ -1045,6 +1291,7 @@ def _views(
                 title=f"robot, planned position ({g.x:.1f}, {g.y:.1f})",
                 eye=np.array([g.x, g.y, floor + gm.eye_height_m]),
                 bodies=(visitor_body(v.x, v.y),),
+                threshold=guide_needs,
             )
         )
     return visitor_views, guide_views
@@ -1080,25 +1327,24 @@ def write_plan_pictures(
     visitor_views, guide_views = _views(scenario, request, result)
     try:
         views_renderer = ViewRenderer(scenario)
-        cube = CubeMapRenderer(
-            arrays=SceneArrays.from_mesh(
-                mesh=scenario.mesh,
-                face_landmark=scenario.face_landmark,
-                n_landmarks=len(scenario.landmarks),
-            )
-        )
-        for file, views, who in (
-            ("visitor_views.png", visitor_views, "the visitor"),
-            ("guide_views.png", guide_views, "the robot"),
+        raycaster = SceneRaycaster(scenario)
+        rays = int(getattr(request.params, "verification_rays", VIEW_SCORE_RAYS))
+        for file, views, who, other in (
+            ("visitor_views.png", visitor_views, "the visitor", "robot"),
+            ("guide_views.png", guide_views, "the robot", "visitor"),
         ):
             written.append(
                 write_views_picture(
                     out / file,
                     views_renderer=views_renderer,
-                    cube=cube,
+                    raycaster=raycaster,
                     views=views,
                     landmark_index=index,
-                    heading=f"What {who} sees looking at {name} (outlined)",
+                    heading=f"What {who} sees looking at {name} (outlined)\n"
+                    f"The {other} drawn as the planner models it: a cylinder hiding what "
+                    "is behind it",
+                    body_name=other,
+                    rays=rays,
                 )
             )
     except RenderUnavailableError as exc:

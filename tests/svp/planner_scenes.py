@@ -43,6 +43,7 @@ def make_problem(
     guide_start: tuple[int, int],
     visitor_start: tuple[int, int],
     destination: tuple[int, int],
+    base: tuple[int, int] | None = None,
     resolution_m: float = 0.4,
     durations_s: list[float] | None = None,
     complexities: list[int] | None = None,
@@ -50,14 +51,19 @@ def make_problem(
     visitor_model: VisitorModel | None = None,
     params: PlannerParams | None = None,
 ) -> Problem:
-    """A problem on a hand-made grid whose origin is (0, 0): cell (iy, ix) is at (ix r, iy r)."""
+    """A problem on a hand-made grid whose origin is (0, 0): cell (iy, ix) is at (ix r, iy r).
+
+    ``base`` (default: the guide's start) is where the range and the return are measured from.
+    """
     L = len(landmark_center)
+    d_guide = grid_distances(free, resolution_m, guide_start)
     return Problem(
         origin_xy=(0.0, 0.0),
         resolution_m=resolution_m,
         floor_z=0.0,
         free=free,
-        d_guide_m=grid_distances(free, resolution_m, guide_start),
+        d_guide_m=d_guide,
+        d_base_m=d_guide if base is None else grid_distances(free, resolution_m, base),
         d_visitor_m=grid_distances(free, resolution_m, visitor_start),
         d_destination_m=grid_distances(free, resolution_m, destination)[None],
         guide_score=guide_score,

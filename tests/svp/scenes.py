@@ -288,3 +288,34 @@ def two_landmarks_scene(tmp_path: Path) -> Path:
     return make_scene(
         tmp_path, boxes=boxes, landmarks={"front": ["Front"], "back": ["Back"]}, name="two"
     )
+
+
+# --- an independent check of what the bodies hide ------------------------------------------
+
+
+def caster_with_bodies(
+    scenario: object, bodies: Sequence[tuple[float, float, float, float]]
+) -> object:
+    """A ray caster over the scenario's mesh with each body (x, y, radius, top z) added as a
+    mesh cylinder (64 sides, floor to top): bodies occlude as ordinary geometry, without the
+    planner's analytic ray-cylinder code. Returns a ``svp.raycast.SceneRaycaster``."""
+    from svp.raycast import SceneRaycaster
+    from svp.scenario import FaceLandmarks, Scenario
+
+    assert isinstance(scenario, Scenario)
+    parts = [scenario.mesh]
+    for x, y, r, top in bodies:
+        c = trimesh.creation.cylinder(radius=r, height=top - scenario.floor_z, sections=64)
+        c.apply_translation([x, y, scenario.floor_z + (top - scenario.floor_z) / 2.0])
+        parts.append(c)
+    merged = trimesh.util.concatenate(parts)
+    fl = scenario.face_landmarks
+    extra = len(merged.faces) - len(scenario.mesh.faces)
+    return SceneRaycaster.from_arrays(
+        vertices=np.asarray(merged.vertices),
+        faces=np.asarray(merged.faces),
+        face_group=np.concatenate([fl.face_group, np.full(extra, -1, dtype=np.int32)]),
+        groups=fl.groups,
+        landmark_names=tuple(lm.name for lm in scenario.landmarks),
+        landmark_vertices=[np.asarray(lm.mesh.vertices) for lm in scenario.landmarks],
+    )

@@ -7,13 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from svp.constraints import (
-    bodies_clear,
-    elevation_rad,
-    ring_for,
-    ring_offsets,
-    segment_hits_cylinder,
-)
+from svp.constraints import elevation_rad, ring_for, ring_offsets
 from svp.cost import CostWeights, eq1_cost, triangle_angles
 from svp.models import GuideModel, PlannerParams, VisitorModel
 
@@ -145,48 +139,6 @@ def test_ring_at_the_paper_resolution_is_the_four_side_cells() -> None:
         resolution_m=0.8, interaction_distance_m=0.75, tolerance=0.2, min_distance_m=0.7
     )
     assert sorted(map(tuple, ring.offsets.tolist())) == [(-1, 0), (0, -1), (0, 1), (1, 0)]
-
-
-def test_segment_cylinder_cases() -> None:
-    start = np.array(
-        [
-            [-2.0, 0.0, 1.2],  # straight through the axis, below the top: hits
-            [-2.0, 0.0, 1.6],  # passes far above the top: misses
-            [-2.0, 1.0, 1.6],  # passes beside: misses
-            [-2.0, 0.0, 1.6],  # ends before the cylinder: misses
-            [-2.0, 0.2, 1.0],  # grazes inside the radius, below the top: hits
-        ]
-    )
-    end = np.array(
-        [
-            [2.0, 0.0, 1.2],
-            [2.0, 0.0, 5.0],
-            [2.0, 1.0, 1.6],
-            [-1.0, 0.0, 1.6],
-            [2.0, 0.2, 1.0],
-        ]
-    )
-    axis = np.zeros((5, 2))
-    hit = segment_hits_cylinder(
-        start=start, end=end, axis_xy=axis, radius_m=0.3, bottom_z=0.0, top_z=1.4
-    )
-    assert hit.tolist() == [True, False, False, False, True]
-
-
-def test_the_guide_hides_a_low_landmark_but_not_a_high_one() -> None:
-    guide_eye = np.array([[0.0, 0.0, 1.25], [0.0, 0.0, 1.25]])
-    visitor_eye = np.array([[-0.75, 0.0, 1.6], [-0.75, 0.0, 1.6]])
-    landmarks = np.array([[3.0, 0.0, 0.3], [6.0, 0.0, 4.0]])
-    clear = bodies_clear(
-        guide_eye=guide_eye,
-        visitor_eye=visitor_eye,
-        landmark_center=landmarks,
-        floor_z=0.0,
-        guide=GuideModel(),
-        visitor=VisitorModel(),
-        head_clearance_m=0.15,
-    )
-    assert clear.tolist() == [False, True]
 
 
 def test_elevation() -> None:

@@ -24,8 +24,8 @@ from svp.models import (
     VisitorModel,
 )
 from svp.planner import Planner
-from svp.raycast import SceneRaycaster
-from tests.svp.scenes import box, floor_box, make_scene, sign
+from svp.raycast import NOTHING, OTHER_GEOMETRY, SceneRaycaster
+from tests.svp.scenes import box, caster_with_bodies, floor_box, make_scene, sign
 
 
 @pytest.fixture(scope="module")
@@ -180,17 +180,43 @@ def test_a_step_sideways_out_of_the_pillars_shadow(pillar_planner: Planner) -> N
     assert result.cost_terms["d_visitor_m"] <= 1.7  # a step or two, not a walk
 
 
-def test_a_valid_start_is_kept_and_needs_no_guiding(wall_planner: Planner) -> None:
+def test_a_valid_start_is_kept_only_when_asked_and_at_the_real_positions(
+    wall_planner: Planner,
+) -> None:
+    """The visitor at (9, 3) faces sign B (11.5, 2); the robot 0.75 m away at 80 deg to the
+    visitor's left of that line (side by side). With prefer_start the plan keeps both exactly
+    where they stand (not at the cell centres); by default eq. (1) decides and may move them."""
+    visitor = (9.0, 3.0)
+    to_sign = math.atan2(2.0 - 3.0, 11.5 - 9.0)
+    guide = (
+        9.0 + 0.75 * math.cos(to_sign + math.radians(80)),
+        3.0 + 0.75 * math.sin(to_sign + math.radians(80)),
+    )
+    keep = wall_planner.request_for(
+        "shop_b", guide_xy=guide, visitor_xy=visitor, params=PlannerParams(prefer_start=True)
+    )
+    kept = wall_planner.plan(keep)
+    g, v = _ok(kept)
+    assert g == pytest.approx(guide, abs=1e-9) and v == pytest.approx(visitor, abs=1e-9)
+    assert not kept.guiding
+    assert kept.cost_terms["t_guide_s"] == 0.0
+    assert kept.cost_terms["visitor_score"] >= 0.5
+    # by default eq. (1) decides, on the grid: the robot takes a cell centre nearby
+    free = wall_planner.plan(keep.model_copy(update={"params": PlannerParams()}))
+    g_free, _ = _ok(free)
     nav = wall_planner.grids().navgrid
-    g_cell = nav.nearest_free(9.0, 3.0)
-    v_cell = nav.nearest_free(9.0, 3.8)
-    req = wall_planner.request_for("shop_b", guide_xy=(9.02, 2.97), visitor_xy=(8.98, 3.83))
-    result = wall_planner.plan(req)
-    guide, visitor = _ok(result)
-    assert not result.guiding
-    assert guide == pytest.approx(nav.center_of(*g_cell))
-    assert visitor == pytest.approx(nav.center_of(*v_cell))
-    assert result.cost_terms["t_guide_s"] == 0.0
+    assert g_free == pytest.approx(nav.center_of(*nav.nearest_free(*g_free)))
+    assert g_free != pytest.approx(guide, abs=1e-6)
+    # a start facing away from the side-by-side window is not kept, even when asked
+    facing = wall_planner.request_for(
+        "shop_b",
+        guide_xy=(9.0 + 0.75 * math.cos(to_sign), 3.0 + 0.75 * math.sin(to_sign)),
+        visitor_xy=visitor,
+        params=PlannerParams(prefer_start=True),
+    )
+    moved = wall_planner.plan(facing)
+    g2, _ = _ok(moved)
+    assert g2 != pytest.approx((9.0 + 0.75 * math.cos(to_sign), 3.0 + 0.75 * math.sin(to_sign)))
 
 
 def test_the_cheapest_route_wins(wall_planner: Planner) -> None:
@@ -292,15 +318,6 @@ def test_unknown_destination_is_named(wall_planner: Planner) -> None:
 # --- every ok answer meets every constraint, re-checked from the mesh ------------------------
 
 
-def _segment_blocked(
-    eye: np.ndarray, target: np.ndarray, axis_xy: tuple[float, float], radius: float, top: float
-) -> bool:
-    t = np.linspace(0.0, 1.0, 2001)[:, None]
-    pts = eye + t * (target - eye)
-    inside = np.hypot(pts[:, 0] - axis_xy[0], pts[:, 1] - axis_xy[1]) <= radius
-    return bool(np.any(inside & (pts[:, 2] <= top)))
-
-
 @settings(
     max_examples=30,
     deadline=None,
@@ -379,27 +396,36 @@ def test_every_ok_plan_meets_every_constraint(
     t = result.cost_terms
     assert t["t_guide_s"] + t["t_return_s"] + t["t_indic_s"] < params.t_max_s
     assert t["t_guide_s"] >= (math.dist(g[:2], (gx, gy)) - res) / guide_m.speed_mps
-    # neither body hides the landmark from the other
+    # neither body hides too much of the landmark from the other: re-measured with each body
+    # added to the mesh as a 64-sided cylinder (independent of the planner's analytic bodies)
     top_g = guide_m.eye_height_m + params.head_clearance_m
     top_v = eye_height_m + params.head_clearance_m
-    assert not _segment_blocked(v, c, (g[0], g[1]), guide_m.body_radius_m, top_g)
-    assert not _segment_blocked(g, c, (v[0], v[1]), visitor_m.body_radius_m, top_v)
+    with_guide = caster_with_bodies(scenario, [(g[0], g[1], guide_m.body_radius_m, top_g)])
+    with_visitor = caster_with_bodies(scenario, [(v[0], v[1], visitor_m.body_radius_m, top_v)])
+    seen_v_bodies = with_guide.landmark_solid_angle(v, lm.index) / VISIBILITY_UNIT_SR
+    seen_g_bodies = with_visitor.landmark_solid_angle(g, lm.index) / VISIBILITY_UNIT_SR
+    assert seen_v_bodies >= 0.97 * params.v_min_visitor / acuity
+    assert seen_g_bodies >= 0.97 * params.v_min_guide
+    assert t["visitor_score"] == pytest.approx(seen_v_bodies, rel=0.05, abs=0.02)
+    # side by side: the angle at the visitor between the robot's eyes and the landmark
+    a2 = math.acos(np.dot(g - v, c - v) / (np.linalg.norm(g - v) * np.linalg.norm(c - v)))
+    assert abs(a2 - params.side_by_side_angle_rad) <= params.side_by_side_tolerance_rad + 1e-9
     # the arm can point at it
     elev = math.atan2(c[2] - g[2], math.dist(c[:2], g[:2]))
     assert elev <= guide_m.max_pointing_elevation_rad
     # both stand on the floor with nothing above them (this scene has no ceiling)
     for p in (g, v):
-        up = caster.first_hit_owner(
+        up = caster.first_hit_group(
             np.array([[p[0], p[1], 0.02]], dtype=np.float32), np.array([[0.0, 0.0, 1.0]])
         )
-        down = caster.first_hit_owner(
+        down = caster.first_hit_group(
             np.array([[p[0], p[1], 0.5]], dtype=np.float32), np.array([[0.0, 0.0, -1.0]])
         )
-        assert int(up[0]) == -2 and int(down[0]) == -1
+        assert int(up[0]) == NOTHING and int(down[0]) == OTHER_GEOMETRY
     assert result.landmark in result.visible_landmarks
 
 
-def test_a_destination_the_visitor_cannot_reach_is_refused() -> None:
+def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_map() -> None:
     from svp.navgrid import NavGrid
     from svp.planner import _exit_point
 
@@ -408,8 +434,8 @@ def test_a_destination_the_visitor_cannot_reach_is_refused() -> None:
     free[1:9, 11:19] = True  # a closed room
     nav = NavGrid(origin_xy=(0.0, 0.0), resolution_m=0.5, free=free, floor_z=0.0)
     d_visitor = nav.distances_from(2.0, 2.0)
-    with pytest.raises(RequestError, match=r"destination \(7.50, 2.00\) cannot be reached"):
-        _exit_point(nav, 7.5, 2.0, d_visitor)
+    # a free cell in a closed room: the reachable free cell nearest it (paper §V-A's rule)
+    assert _exit_point(nav, 7.5, 2.0, d_visitor) == pytest.approx((4.0, 2.0))
     # off the map: where the visitor leaves it, the reachable free cell nearest the destination
     assert _exit_point(nav, 30.0, 2.0, d_visitor) == pytest.approx((4.0, 2.0))
     assert _exit_point(nav, 3.0, 3.0, d_visitor) == (3.0, 3.0)

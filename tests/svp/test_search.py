@@ -15,22 +15,15 @@ from tests.svp.planner_scenes import make_problem
 def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | None]:
     """min over (guide cell, visitor cell, landmark) of eq. (1), one tuple at a time.
 
-    Written from the paper, independently of svp.search/svp.cost: bodies are tested by
-    sampling points along each sight line.
+    Written from the paper, independently of svp.search/svp.cost, with the side-by-side
+    window on the angle at the visitor. Bodies are not part of the grid's evaluation: the ray
+    re-measurement tests them on meshes (tests/svp/test_planner.py).
     """
     res = p.resolution_m
     ny, nx = p.shape
     gm, vm, pr = p.guide_model, p.visitor_model, p.params
     kv, kg = pr.k_visitor * (0.5 + vm.urgency), pr.k_guide
     best, arg = math.inf, None
-    t = np.linspace(0.0, 1.0, 4001)
-
-    def blocked(
-        eye: np.ndarray, target: np.ndarray, axis: np.ndarray, r: float, top: float
-    ) -> bool:
-        pts = eye[None, :] + t[:, None] * (target - eye)[None, :]
-        near = np.hypot(pts[:, 0] - axis[0], pts[:, 1] - axis[1]) <= r
-        return bool(np.any(near & (pts[:, 2] <= top)))
 
     def angle(a: np.ndarray, b: np.ndarray) -> float:
         c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
@@ -40,7 +33,8 @@ def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | No
     for giy in range(ny):
         for gix in range(nx):
             dg = p.d_guide_m[giy, gix]
-            if not p.free[giy, gix] or not (dg < gm.max_range_m or dg == 0):
+            db = p.d_base_m[giy, gix]
+            if not p.free[giy, gix] or not (db < gm.max_range_m or db == 0):
                 continue
             for dy in range(-n, n + 1):
                 for dx in range(-n, n + 1):
@@ -68,14 +62,14 @@ def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | No
                         if elev > gm.max_pointing_elevation_rad:
                             continue
                         t_guide = max(dg / gm.speed_mps, dv / vm.speed_mps)
-                        t_ret = dg / gm.speed_mps
+                        t_ret = db / gm.speed_mps
                         if t_guide + t_ret + p.entry_duration_s[e] >= pr.t_max_s:
                             continue
-                        top_g = gm.eye_height_m + pr.head_clearance_m
-                        top_v = vm.eye_height_m + pr.head_clearance_m
-                        if blocked(ve, c, ge[:2], gm.body_radius_m, top_g):
-                            continue
-                        if blocked(ge, c, ve[:2], vm.body_radius_m, top_v):
+                        a1 = angle(ge - c, ve - c)
+                        a2 = angle(ge - ve, c - ve)
+                        a3 = angle(ve - ge, c - ge)
+                        window = abs(a2 - pr.side_by_side_angle_rad)
+                        if pr.side_by_side and window > pr.side_by_side_tolerance_rad:
                             continue
                         dd = p.d_destination_m[p.entry_destination[e], viy, vix]
                         deficit = max(0.0, pr.v_desired - p.visitor_score[lm, viy, vix] * vm.acuity)
@@ -89,9 +83,6 @@ def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | No
                             + penalty
                             + 1.0
                         )
-                        a1 = angle(ge - c, ve - c)
-                        a2 = angle(ge - ve, c - ve)
-                        a3 = angle(ve - ge, c - ge)
                         cost = base * (a1 * pr.k_a1 + a2 * pr.k_a2 + a3 * pr.k_a3)
                         if cost < best:
                             best, arg = cost, (giy, gix, viy * nx + vix, e)
@@ -127,9 +118,13 @@ def two_landmark_problem(**kw: object) -> Problem:
     return make_problem(**args)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("side_by_side", [True, False])
 @pytest.mark.parametrize("max_range_m", [1.0, 3.0, 8.0])
-def test_exhaustive_matches_a_scalar_reference(max_range_m: float) -> None:
-    p = two_landmark_problem(guide_model=GuideModel(max_range_m=max_range_m))
+def test_exhaustive_matches_a_scalar_reference(max_range_m: float, side_by_side: bool) -> None:
+    p = two_landmark_problem(
+        guide_model=GuideModel(max_range_m=max_range_m),
+        params=PlannerParams(resolution_m=0.4, side_by_side=side_by_side),
+    )
     ev = evaluate(p)
     out = exhaustive(ev)
     ref_cost, ref_arg = _scalar_reference(p)
@@ -192,10 +187,26 @@ def test_propagation_stays_within_range_plus_one_shell() -> None:
     )
     ev = evaluate(p)
     out = propagation(ev)
-    in_range_states = len(ev.guide_cell)
-    assert out.states_explored > in_range_states  # the shell of blocked states is closed too
-    shell_cells = (2.0 / 0.4 + 2) ** 2 * math.pi  # a disc two cells wider than the range
-    assert out.states_explored < shell_cells * ev.ring.size
+    # counted by hand: guide cells within 2 m of path, times the ring offsets at 0.75 m +- 20 %
+    # beyond 0.7 m (at 0.4 m: the 4 at two cells straight, the 8 at (1, 2)) with a free
+    # visitor cell; the shell of out-of-range and wall states the propagation closes is not
+    # counted (Table I counts states)
+    offsets = [(dy, dx) for dy in range(-3, 4) for dx in range(-3, 4)]
+    ring = [
+        o
+        for o in offsets
+        if (math.hypot(*o) * 0.4 - 0.75) ** 2 < 0.15**2 and math.hypot(*o) * 0.4 >= 0.7
+    ]
+    assert len(ring) == 12
+    expected = sum(
+        1
+        for iy in range(30)
+        for ix in range(30)
+        if free[iy, ix] and p.d_base_m[iy, ix] < 2.0
+        for dy, dx in ring
+        if free[iy + dy, ix + dx]
+    )
+    assert out.states_explored == expected
 
 
 def test_propagation_cannot_cross_states_it_must_not_expand() -> None:

@@ -64,9 +64,9 @@ def surface_integral(
     normal /= area
     v = pts - eye
     r = np.linalg.norm(v, axis=1)
-    seen = caster.first_hit_owner(np.repeat(eye[None], len(pts), axis=0), v / r[:, None])
+    seen = caster.first_hit_landmarks(np.repeat(eye[None], len(pts), axis=0), v / r[:, None])
     w = np.abs(v @ normal) / r**3 * (area / (n * n))
-    return float(w[seen == landmark].sum())
+    return float(w[seen[:, landmark]].sum())
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +155,7 @@ def test_eye_inside_the_bounding_sphere_uses_the_whole_sphere(
     assert sign_caster.landmark_solid_angle(eye, 1, rays=8192) == pytest.approx(exact, rel=0.03)
 
 
-def test_first_hit_owner_codes(sign_caster: SceneRaycaster) -> None:
+def test_first_hit_group_codes(sign_caster: SceneRaycaster) -> None:
     eye = np.array([[0.0, 0.05, SIGN_Z]] * 4)
     dirs = np.array(
         [
@@ -165,7 +165,12 @@ def test_first_hit_owner_codes(sign_caster: SceneRaycaster) -> None:
             [0.0, 0.0, -1.0],  # the floor
         ]
     )
-    assert sign_caster.first_hit_owner(eye, dirs).tolist() == [0, OTHER_GEOMETRY, NOTHING, -1]
+    groups = sign_caster.first_hit_group(eye, dirs)
+    assert groups[1:].tolist() == [OTHER_GEOMETRY, NOTHING, OTHER_GEOMETRY]
+    # the sign's faces form a group of the sign alone
+    assert sign_caster.members(groups).tolist() == [[True, False], [False, False]] + [
+        [False, False]
+    ] * 2
 
 
 def test_grid_values_are_the_ray_casters(sign_scene: Scenario, sign_caster: SceneRaycaster) -> None:
@@ -218,12 +223,15 @@ def test_window_sill_hides_from_a_child_not_from_an_adult(window_scenario: Scena
     assert vis.score("bed", 1.1)[eye] == 0.0
     assert vis.score("bed", 1.5)[eye] > 0.1
     assert vis.score("bed", 1.9)[eye] > vis.score("bed", 1.5)[eye]
-    # interpolated eye heights: linear between the two layers around them, clamped outside
+    # interpolated eye heights: linear between the two layers around them, refused outside
+    # (a 0.5 m eye sees less than a 1.1 m one here: clamping would claim it sees as much)
     s11, s15, s19 = (vis.solid_angle("bed", h)[eye] for h in HEIGHTS)
     assert vis.solid_angle("bed", 1.3)[eye] == pytest.approx(0.5 * (s11 + s15))
     assert vis.solid_angle("bed", 1.8)[eye] == pytest.approx(0.25 * s15 + 0.75 * s19)
-    assert vis.solid_angle("bed", 0.5)[eye] == pytest.approx(s11)
-    assert vis.solid_angle("bed", 2.4)[eye] == pytest.approx(s19)
+    for outside in (0.5, 2.4):
+        assert not vis.covers(outside)
+        with pytest.raises(RequestError, match=f"eye height {outside:g} m is outside"):
+            vis.solid_angle("bed", outside)
     whole = vis.solid_angle(0, 1.6)
     assert whole.shape == nav.shape
     assert vis.score(0, 1.6) == pytest.approx(whole / VISIBILITY_UNIT_SR)
