@@ -35,58 +35,55 @@ STAGE_NAMES = (
 
 @dataclass(frozen=True)
 class Ring:
-    """Cell offsets (diy, dix) where the visitor may stand around the guide, sorted by angle."""
+    """Where the visitor may stand around the guide: K directions, evenly spaced, at the
+    interaction distance, sorted by angle. The visitor's position is not a cell centre: a
+    person stands where the pointing needs them (side by side at 80 deg, say), and a coarse
+    grid's neighbours alone (four of them at 0.8 m) would leave most angles unreachable."""
 
-    offsets: np.ndarray  # int[K, 2]
+    angles_rad: np.ndarray  # float[K], from +x, counter-clockwise
+    offsets_m: np.ndarray  # float[K, 2]: (dx, dy) from the guide to the visitor
     distances_m: np.ndarray  # float[K]
 
     @property
     def size(self) -> int:
-        return int(len(self.offsets))
-
-    def index_of(self, diy: int, dix: int) -> int | None:
-        hit = np.nonzero((self.offsets[:, 0] == diy) & (self.offsets[:, 1] == dix))[0]
-        return int(hit[0]) if len(hit) else None
+        return int(len(self.angles_rad))
 
 
 @lru_cache(maxsize=64)
-def ring_offsets(
+def ring_directions(*, directions: int, distance_m: float) -> Ring:
+    """K = ``directions`` offsets at ``distance_m``, the first along +x (cached, read-only)."""
+    angles = np.arange(directions) * (2.0 * math.pi / max(1, directions))
+    offsets = distance_m * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    dists = np.full(directions, float(distance_m))
+    for a in (angles, offsets, dists):
+        a.setflags(write=False)
+    return Ring(angles_rad=angles, offsets_m=offsets, distances_m=dists)
+
+
+def interaction_distance_ok(
+    distance_m: np.ndarray | float,
     *,
-    resolution_m: float,
-    interaction_distance_m: float,
-    tolerance: float,
-    min_distance_m: float,
-) -> Ring:
-    """Offsets meeting (|p_v p_g| - D_I)^2 < (D_I tol)^2 and |p_v p_g| >= min_distance_m.
-
-    Computed once per resolution and parameters (cached): the ring is the same around every cell.
-    """
-    reach = interaction_distance_m * (1.0 + tolerance)
-    n = int(math.ceil(reach / resolution_m)) + 1
-    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
-    dist = np.hypot(dy, dx).ravel() * resolution_m
-    dy, dx = dy.ravel(), dx.ravel()
-    keep = ((dist - interaction_distance_m) ** 2 < (interaction_distance_m * tolerance) ** 2) & (
-        dist >= min_distance_m
+    params: PlannerParams,
+    guide: GuideModel,
+    visitor: VisitorModel,
+) -> np.ndarray:
+    """(|p_v p_g| - D_I)^2 < (D_I tol)^2 (§V-B), and the bodies neither overlap nor come
+    closer than collision_distance_m."""
+    d = np.asarray(distance_m, dtype=float)
+    d_i = params.interaction_distance_m
+    return np.asarray(
+        ((d - d_i) ** 2 < (d_i * params.interaction_tolerance) ** 2)
+        & (d >= max(params.collision_distance_m, guide.body_radius_m + visitor.body_radius_m))
     )
-    order = np.argsort(np.arctan2(dy[keep], dx[keep]), kind="stable")
-    offsets = np.stack([dy[keep], dx[keep]], axis=1)[order].astype(np.int64)
-    offsets.setflags(write=False)
-    dists = dist[keep][order]
-    dists.setflags(write=False)
-    return Ring(offsets=offsets, distances_m=dists)
 
 
-def ring_for(params: PlannerParams, guide: GuideModel, visitor: VisitorModel, res_m: float) -> Ring:
-    """The ring for a request: bodies never overlap, nor come closer than collision_distance_m."""
-    return ring_offsets(
-        resolution_m=float(res_m),
-        interaction_distance_m=params.interaction_distance_m,
-        tolerance=params.interaction_tolerance,
-        min_distance_m=max(
-            params.collision_distance_m, guide.body_radius_m + visitor.body_radius_m
-        ),
-    )
+def ring_for(params: PlannerParams, guide: GuideModel, visitor: VisitorModel) -> Ring:
+    """The ring for a request: ``visitor_directions`` directions at D_I, or none when D_I
+    itself breaks the interaction-distance constraint (bodies closer than allowed)."""
+    d_i = params.interaction_distance_m
+    if not bool(interaction_distance_ok(d_i, params=params, guide=guide, visitor=visitor)):
+        return ring_directions(directions=0, distance_m=d_i)
+    return ring_directions(directions=params.visitor_directions, distance_m=d_i)
 
 
 def elevation_rad(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -102,6 +102,14 @@ class PlannerParams(_Strict):
     interaction_tolerance: float = Field(
         0.2, gt=0.0, lt=1.0, description="Allowed relative error on D_I (paper: 20 %)."
     )
+    visitor_directions: int = Field(
+        24,
+        ge=4,
+        le=360,
+        description="How many directions around the robot the visitor may stand at, at the "
+        "interaction distance D_I (every 360/K deg; 24: every 15 deg, so a side-by-side "
+        "window of 30 deg always holds two).",
+    )
     collision_distance_m: float = Field(
         0.7, ge=0.0, description="Closer than this, the two bodies overlap."
     )

@@ -3,10 +3,15 @@
 * ``visitor_views.png`` / ``guide_views.png``: what the visitor (the robot) sees from its
   initial and its planned position, looking at the pointed landmark, with the landmark's
   silhouette outlined (a colour render with lights; the outline comes from a segmentation
-  render of the same camera).
+  render of the same camera). The other agent stands in both renders as the planner models
+  it, a cylinder from the floor to ``head_clearance_m`` above its eyes, so the outline loses
+  what the body hides; the score under each view is the planner's measurement (rays, that
+  cylinder stopping them), in visibility units, beside the threshold it must reach.
 * ``plan.png``: the top-down plan: floor plan cut from the mesh at 1 m, blocked cells, both
-  start positions, both placements with headings, the pointing triangle, the guiding paths,
-  the visitor's remaining path, the landmarks labelled, a legend and a scale in metres.
+  start positions, both placements with headings, the pointing triangle with its three 3-D
+  angles (a1 at the landmark, a2 at the visitor, a3 at the guide; a2 against the side-by-side
+  window when it is on), the guiding paths, the visitor's remaining path, the landmarks
+  labelled, a legend and a scale in metres.
 * ``slice_<landmark>_<height>.png``: one landmark's visibility grid at one eye height over the
   floor plan, transparent where the landmark is not visible, with a colour bar.
 
@@ -1069,7 +1074,7 @@ def view_solid_angle_sr(
 def _score_text(sr: float, view: View, body_name: str | None) -> str:
     text = f"visibility {sr / VISIBILITY_UNIT_SR:.2f} ({sr:.4f} sr)"
     if body_name is not None:
-        text += f", {body_name}'s body occluding"
+        text += f", {body_name}'s body as occluder"
     if view.threshold is not None:
         text += f"; needs ≥ {view.threshold:.2f}"
     return text

@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from scipy.ndimage import binary_dilation
 
 from svp.cache import MIN_SCORE, Grids, load_or_build_grids
-from svp.constraints import elevation_rad, visitor_threshold
+from svp.constraints import elevation_rad, interaction_distance_ok, visitor_threshold
 from svp.cost import CostTerms, CostWeights, eq1_cost
 from svp.errors import RequestError, ScenarioError
 from svp.measure import Remeasurer
@@ -318,7 +318,7 @@ class Planner:
             gs, vs = self._measure(
                 p,
                 p.cell_xy(ev.guide_cell[states]),
-                p.cell_xy(ev.visitor_cell[states]),
+                ev.visitor_xy[states],
                 p.entry_landmark[entries],
             )
             return (gs >= p.params.v_min_guide) & (vs >= thr_v), vs
@@ -331,10 +331,9 @@ class Planner:
             return PlanResult(
                 status="no_solution",
                 reason=(
-                    f"no visitor cell is {p.params.interaction_distance_m:g} m "
-                    f"(+-{p.params.interaction_tolerance:.0%}) from the guide's at resolution "
-                    f"{p.resolution_m:g} m, beyond the {p.params.collision_distance_m:g} m "
-                    "collision distance: use a finer grid"
+                    f"the interaction distance {p.params.interaction_distance_m:g} m brings the "
+                    f"bodies closer than they may be ({p.params.collision_distance_m:g} m "
+                    "collision distance, or the two body radii)"
                 ),
                 search=outcome.search,
             )
@@ -372,7 +371,7 @@ class Planner:
         state, entry = choice.state, choice.entry
         placement = _Placement(
             guide_xy=p.cell_xy(np.array([ev.guide_cell[state]]))[0],
-            visitor_xy=p.cell_xy(np.array([ev.visitor_cell[state]]))[0],
+            visitor_xy=ev.visitor_xy[state],
             entry=entry,
             terms=ev.terms(state, entry, visitor_score=choice.visitor_score),
             d_guide_m=float(p.d_guide_m.ravel()[ev.guide_cell[state]]),
@@ -388,10 +387,7 @@ class Planner:
         g = np.array(request.guide.as_tuple())
         v = np.array(request.visitor.as_tuple())
         dist = float(np.hypot(*(v - g)))
-        d_i = pr.interaction_distance_m
-        if (dist - d_i) ** 2 >= (d_i * pr.interaction_tolerance) ** 2 or dist < max(
-            pr.collision_distance_m, gm.body_radius_m + vm.body_radius_m
-        ):
+        if not interaction_distance_ok(dist, params=pr, guide=gm, visitor=vm):
             return None
         gcell = p.guide_start[0] * p.shape[1] + p.guide_start[1]
         vcell = p.visitor_start[0] * p.shape[1] + p.visitor_start[1]

@@ -107,8 +107,9 @@ class Evaluation:
     problem: Problem
     ring: Ring
     guide_cell: np.ndarray  # int[S], flat
-    visitor_cell: np.ndarray  # int[S], flat, -1 off the map
-    offset: np.ndarray  # int[S]
+    visitor_cell: np.ndarray  # int[S], flat: the cell the visitor stands in, -1 off the map
+    visitor_xy: np.ndarray  # float[S, 2]: where the visitor stands (not a cell centre)
+    offset: np.ndarray  # int[S]: the ring direction
     expandable: np.ndarray  # bool[S]: free, reachable and within time with the quickest route
     cost: np.ndarray  # float[S]: on the grid's scores, before the ray re-measurement
     entry: np.ndarray  # int[S], -1 where no landmark is valid
@@ -132,6 +133,7 @@ class Evaluation:
             self.guide_cell[[state]],
             self.visitor_cell[[state]],
             np.array([entry]),
+            visitor_xy=self.visitor_xy[[state]],
             visitor_score=None if visitor_score is None else np.array([visitor_score]),
         )
 
@@ -299,6 +301,7 @@ def _cost_of(
     vcell: np.ndarray,
     entry: np.ndarray,
     *,
+    visitor_xy: np.ndarray,
     visitor_score: np.ndarray | None = None,
 ) -> CostTerms:
     p = problem
@@ -318,7 +321,9 @@ def _cost_of(
         route_complexity=p.entry_complexity[entry],
         visitor_score=np.asarray(visitor_score) * p.visitor_model.acuity,
         guide_eye=p.eyes(gcell, p.guide_model.eye_height_m),
-        visitor_eye=p.eyes(vcell, p.visitor_model.eye_height_m),
+        visitor_eye=np.column_stack(
+            [visitor_xy, np.full(len(visitor_xy), p.floor_z + p.visitor_model.eye_height_m)]
+        ),
         landmark_center=p.landmark_center[lm],
     )
 
@@ -339,7 +344,7 @@ def evaluate(problem: Problem) -> Evaluation:
     """Check every constraint and compute c(X) = min_l c(l, X) for every state, vectorised."""
     p = problem
     ny, nx = p.shape
-    ring = ring_for(p.params, p.guide_model, p.visitor_model, p.resolution_m)
+    ring = ring_for(p.params, p.guide_model, p.visitor_model)
     K = ring.size
     free = p.free.ravel()
     d_g_all = p.d_guide_m.ravel()
@@ -348,11 +353,13 @@ def evaluate(problem: Problem) -> Evaluation:
     guide_cells = np.flatnonzero(in_range(p))
     G = len(guide_cells)
 
+    # the visitor stands at D_I in one of K directions; what the grid knows of that spot
+    # (free, path lengths, scores) is read from the cell it falls in
     gcell = np.repeat(guide_cells, K)
     off = np.tile(np.arange(K), G)
-    giy, gix = np.divmod(gcell, nx)
-    viy = giy + ring.offsets[off, 0] if K else giy
-    vix = gix + ring.offsets[off, 1] if K else gix
+    vxy = p.cell_xy(gcell) + (ring.offsets_m[off] if K else np.zeros((0, 2)))
+    vix = np.floor((vxy[:, 0] - p.origin_xy[0]) / p.resolution_m + 0.5).astype(np.int64)
+    viy = np.floor((vxy[:, 1] - p.origin_xy[1]) / p.resolution_m + 0.5).astype(np.int64)
     on_map = (viy >= 0) & (viy < ny) & (vix >= 0) & (vix < nx)
     vcell = np.where(on_map, viy * nx + vix, -1)
     vsafe = np.where(on_map, vcell, 0)
@@ -396,7 +403,14 @@ def evaluate(problem: Problem) -> Evaluation:
     costs = np.zeros(0)
     if len(s_idx):
         side_ok, costs = _fast_costs(
-            p, ring=ring, guide_cells=guide_cells, vcell=vcell, off=off, s_idx=s_idx, e_idx=e_idx
+            p,
+            ring=ring,
+            guide_cells=guide_cells,
+            vcell=vcell,
+            visitor_xy=vxy,
+            off=off,
+            s_idx=s_idx,
+            e_idx=e_idx,
         )
         s_idx, e_idx, costs = s_idx[side_ok], e_idx[side_ok], costs[side_ok]
         stage[s_idx] = STAGE_BODIES  # valid on the grid: the ray re-measurement decides
@@ -410,6 +424,7 @@ def evaluate(problem: Problem) -> Evaluation:
         ring=ring,
         guide_cell=gcell,
         visitor_cell=vcell,
+        visitor_xy=vxy,
         offset=off,
         expandable=expandable,
         cost=cost_s,
@@ -430,14 +445,15 @@ def _fast_costs(
     ring: Ring,
     guide_cells: np.ndarray,
     vcell: np.ndarray,
+    visitor_xy: np.ndarray,
     off: np.ndarray,
     s_idx: np.ndarray,
     e_idx: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Side-by-side window and eq. (1) for many (state, entry) tuples at once.
 
-    Everything that depends on one agent and one landmark (distances) is computed once per
-    cell and gathered; the triangle's angles come from its sides. Bodies are not tested here:
+    Guide-landmark distances are computed once per (landmark, guide cell) and gathered; the
+    triangle's angles come from its sides. Bodies are not tested here:
     the ray re-measurement of the best candidates (:func:`choose`) measures what each body
     really hides, a test on one sight line cannot.
     """
@@ -447,14 +463,9 @@ def _fast_costs(
     lc = p.landmark_center
     L, G = len(lc), len(guide_cells)
     N = p.shape[0] * p.shape[1]
-    # per (landmark, guide cell) and (landmark, any cell): distances, flattened so that each
-    # tuple needs one index per agent
     gxy = p.cell_xy(guide_cells)
     gl_h = np.hypot(lc[:, None, 0] - gxy[None, :, 0], lc[:, None, 1] - gxy[None, :, 1]).ravel()
     gl_d = np.hypot(gl_h, np.repeat(lc[:, 2] - g_z, G))
-    cxy = p.cell_xy(np.arange(N))
-    vl_h = np.hypot(lc[:, None, 0] - cxy[None, :, 0], lc[:, None, 1] - cxy[None, :, 1]).ravel()
-    vl_d = np.hypot(vl_h, np.repeat(lc[:, 2] - v_z, N))
     gv_d = np.hypot(ring.distances_m, v_z - g_z)
 
     lm = p.entry_landmark[e_idx]
@@ -463,7 +474,10 @@ def _fast_costs(
     vflat = vcell[s_idx]
     gi = lm * G + gp
     vi = lm * N + vflat
-    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d[vi], gl_d[gi])
+    v = visitor_xy[s_idx]
+    c = lc[lm]
+    vl_d = np.sqrt((c[:, 0] - v[:, 0]) ** 2 + (c[:, 1] - v[:, 1]) ** 2 + (c[:, 2] - v_z) ** 2)
+    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d, gl_d[gi])
     if pr.side_by_side:
         side_ok = np.abs(a2 - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
     else:
@@ -496,34 +510,24 @@ def exhaustive(ev: Evaluation) -> SearchOutcome:
 
 
 def _neighbour_rules(ring: Ring) -> np.ndarray:
-    """For each ring offset k, the moves (dy, dx, k') to a neighbouring state, padded with k'=-1.
+    """For each ring direction k, the moves (dy, dx, k') to a neighbouring state.
 
-    Moves: both agents step together to an 8-neighbour cell; the guide steps while the visitor
-    stays (the offset changes); the visitor steps to an adjacent cell or ring offset.
+    Moves: both agents step together to an 8-neighbour cell, keeping their arrangement; or the
+    visitor steps round the guide to the next direction either way.
     """
     K = ring.size
-    index = {(int(a), int(b)): i for i, (a, b) in enumerate(ring.offsets)}
-    rules: list[set[tuple[int, int, int]]] = []
+    rules: list[list[tuple[int, int, int]]] = []
     for k in range(K):
-        oy, ox = (int(v) for v in ring.offsets[k])
-        moves = {(dy, dx, k) for dy, dx in _EIGHT}
-        for dy, dx in _EIGHT:
-            k2 = index.get((oy - dy, ox - dx))  # guide steps, visitor stays
-            if k2 is not None:
-                moves.add((dy, dx, k2))
-            k3 = index.get((oy + dy, ox + dx))  # visitor steps, guide stays
-            if k3 is not None:
-                moves.add((0, 0, k3))
+        step = {(dy, dx, k) for dy, dx in _EIGHT}
         if K > 1:
-            moves.add((0, 0, (k + 1) % K))
-            moves.add((0, 0, (k - 1) % K))
-        moves.discard((0, 0, k))
-        rules.append(moves)
+            step.add((0, 0, (k + 1) % K))
+            step.add((0, 0, (k - 1) % K))
+        rules.append(sorted(step))
     width = max((len(r) for r in rules), default=0)
     table = np.zeros((K, width, 3), dtype=np.int64)
     table[:, :, 2] = -1
     for k, moves in enumerate(rules):
-        for j, move in enumerate(sorted(moves)):
+        for j, move in enumerate(moves):
             table[k, j] = move
     return table
 
@@ -615,8 +619,7 @@ def _seed(ev: Evaluation) -> int:
         at_start = np.flatnonzero(ev.guide_cell == g0)
         cand = at_start if len(at_start) else np.arange(len(ev.guide_cell))
     gxy = p.cell_xy(ev.guide_cell[cand])
-    vxy = p.cell_xy(np.where(ev.visitor_cell[cand] >= 0, ev.visitor_cell[cand], g0))
-    dist = np.linalg.norm(gxy - g0_xy, axis=1) + np.linalg.norm(vxy - v0, axis=1)
+    dist = np.linalg.norm(gxy - g0_xy, axis=1) + np.linalg.norm(ev.visitor_xy[cand] - v0, axis=1)
     s = int(cand[int(np.argmin(dist))])
     return int(ev.guide_cell[s] * K + ev.offset[s])
 

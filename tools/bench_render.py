@@ -79,11 +79,7 @@ def ray_backend(
 def render_backend(
     scenario: Scenario, eyes: np.ndarray, measure: np.ndarray, face_px: int, refine_below_px: int
 ) -> tuple[np.ndarray, float, float]:
-    arrays = SceneArrays.from_mesh(
-        mesh=scenario.mesh,
-        face_landmark=scenario.face_landmark,
-        n_landmarks=len(scenario.landmarks),
-    )
+    arrays = SceneArrays.from_scenario(scenario)
     renderer = CubeMapRenderer(arrays=arrays, face_px=face_px, refine_below_px=refine_below_px)
     renderer.solid_angles_sr(eyes[0])  # compile the shaders outside the timing
     renderer.views_rendered = 0

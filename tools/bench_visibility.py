@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         boxes, landmarks = mall_boxes()
         root = make_scene(Path(tmp), boxes=boxes, landmarks=landmarks, name="bench_mall")
         scenario = load_scenario(root)
-        _ = scenario.mesh, scenario.face_landmark
+        _ = scenario.mesh, scenario.face_landmarks
 
         t0 = time.perf_counter()
         nav = build_navgrid(scenario, resolution_m=args.resolution)

@@ -66,7 +66,7 @@ def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner
     )
     assert adult.status == "ok" and child.status == "ok", (adult.reason, child.reason)
     assert adult.landmark == "bed"
-    assert walked_m(adult, WINDOW) < 1.0
+    assert walked_m(adult, WINDOW) < 1.5  # a few steps to stand side by side at the window
     assert adult.visitor is not None and not _inside_apartment(adult.visitor.x, adult.visitor.y)
     assert child.visitor is not None
     guided_in = child.landmark == "bed" and _inside_apartment(child.visitor.x, child.visitor.y)
@@ -96,14 +96,18 @@ def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner
 def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Planner) -> None:
     """Fig. 8a/8b: at its normal speed the robot takes the visitor to where the restroom's door
     itself is visible; a slow robot prefers not to guide and points at the sign above the
-    door the visitor has to take."""
+    door the visitor has to take.
+
+    The figure is the paper's eq. (1) alone, so the side-by-side window is off here: with it
+    (the default), standing side by side costs the door placement its aligned pose and the
+    normal-speed robot also points at the sign (65.8 against 70.6 for guiding to the door)."""
     fast = plan(
         lab,
         "restroom",
         HALL,
         guide=GuideModel(max_range_m=10.0, speed_mps=0.8),
         resolution_m=RES,
-        prefer_start=False,
+        side_by_side=False,
     )
     slow = plan(
         lab,
@@ -111,7 +115,7 @@ def test_fig8_normal_speed_guides_slow_robot_points_at_the_waypoint_sign(lab: Pl
         HALL,
         guide=GuideModel(max_range_m=10.0, speed_mps=0.2),
         resolution_m=RES,
-        prefer_start=False,
+        side_by_side=False,
     )
     assert fast.status == "ok" and slow.status == "ok", (fast.reason, slow.reason)
     assert fast.landmark == "restroom_door"

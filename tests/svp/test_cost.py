@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from svp.constraints import elevation_rad, ring_for, ring_offsets
+from svp.constraints import elevation_rad, interaction_distance_ok, ring_for
 from svp.cost import CostWeights, eq1_cost, triangle_angles
 from svp.models import GuideModel, PlannerParams, VisitorModel
 
@@ -115,30 +115,33 @@ def test_equal_angle_weights_are_refused() -> None:
 # --- constraints ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("res", [0.2, 0.4, 0.8])
-def test_ring_offsets_meet_the_interaction_distance(res: float) -> None:
+def test_the_ring_puts_the_visitor_at_the_interaction_distance_in_every_direction() -> None:
     params = PlannerParams()
-    ring = ring_for(params, GuideModel(), VisitorModel(), res)
-    assert ring.size > 0
-    d = np.hypot(ring.offsets[:, 0], ring.offsets[:, 1]) * res
-    assert np.allclose(d, ring.distances_m)
-    assert np.all((d - 0.75) ** 2 < (0.75 * 0.2) ** 2)
-    assert np.all(d >= 0.7)
-    angles = np.arctan2(ring.offsets[:, 0], ring.offsets[:, 1])
-    assert np.all(np.diff(angles) >= 0)  # sorted around the guide
-    # every cell at an allowed distance is in the ring
-    n = 6
-    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
-    dd = np.hypot(dy, dx) * res
-    allowed = ((dd - 0.75) ** 2 < 0.15**2) & (dd >= 0.7)
-    assert int(allowed.sum()) == ring.size
+    ring = ring_for(params, GuideModel(), VisitorModel())
+    assert ring.size == 24
+    d = np.hypot(ring.offsets_m[:, 0], ring.offsets_m[:, 1])
+    assert np.allclose(d, 0.75) and np.allclose(ring.distances_m, 0.75)
+    # every 15 deg from +x, counter-clockwise: a 30 deg side-by-side window holds two of them
+    angles = np.degrees(np.arctan2(ring.offsets_m[:, 1], ring.offsets_m[:, 0])) % 360.0
+    assert np.allclose(angles, np.arange(0.0, 360.0, 15.0))
+    for centre in np.arange(0.0, 360.0, 7.0):
+        gap = np.abs((angles - centre + 180.0) % 360.0 - 180.0)
+        assert int(np.count_nonzero(gap <= 15.0)) >= 2
 
 
-def test_ring_at_the_paper_resolution_is_the_four_side_cells() -> None:
-    ring = ring_offsets(
-        resolution_m=0.8, interaction_distance_m=0.75, tolerance=0.2, min_distance_m=0.7
+def test_no_ring_when_the_interaction_distance_makes_the_bodies_collide() -> None:
+    params = PlannerParams(interaction_distance_m=0.5)  # bodies 0.3 + 0.25, collision 0.7
+    assert ring_for(params, GuideModel(), VisitorModel()).size == 0
+    assert not interaction_distance_ok(
+        0.5, params=params, guide=GuideModel(), visitor=VisitorModel()
     )
-    assert sorted(map(tuple, ring.offsets.tolist())) == [(-1, 0), (0, -1), (0, 1), (1, 0)]
+    assert interaction_distance_ok(
+        0.8, params=PlannerParams(), guide=GuideModel(), visitor=VisitorModel()
+    )
+    # 20 % of 0.75 m: 0.61 m and 0.89 m are the limits (0.61 also collides)
+    assert not interaction_distance_ok(
+        0.9, params=PlannerParams(), guide=GuideModel(), visitor=VisitorModel()
+    )
 
 
 def test_elevation() -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+import re
 import sys
 from pathlib import Path
 
@@ -11,13 +13,15 @@ import numpy as np
 import pytest
 from matplotlib import colors as mcolors
 from matplotlib import image as mimage
+from matplotlib.figure import Figure
 
 from svp import pictures, render
 from svp.cli import main as svp_main
 from svp.errors import RequestError
-from svp.models import LandmarkRequest, PlanRequest, PlanResult, Point2
+from svp.models import LandmarkRequest, PlanRequest, PlanResult, Point2, Pose2
 from svp.pictures import ViewRenderer, slice_scores, write_plan_pictures
 from svp.planner import Planner
+from svp.raycast import SceneRaycaster
 from svp.render import egl_status
 from svp.scenario import Scenario, load_scenario
 from svp.visibility import VisibilityGrid
@@ -231,3 +235,231 @@ def test_a_plan_without_solution_shows_the_initial_views(
     one_panel = mimage.imread(written[1])
     two_panels = mimage.imread(written[2])
     assert one_panel.shape[1] < 800 and two_panels.shape[1] < 800  # initial view only
+
+
+# --- bodies as the planner models them ------------------------------------------------------
+
+#: A low wide bench (landmark "bench"): front face at x = 5.99, y -2..2, z 0.3..0.7.
+BENCH_X, BENCH_HALF_WIDTH, BENCH_Z = 5.99, 2.0, (0.3, 0.7)
+VISITOR_EYE = np.array([1.0, 0.0, 1.6])
+ROBOT_XY = (3.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
+    root = make_scene(
+        tmp_path_factory.mktemp("bench"),
+        boxes=[
+            floor_box(-1.0, -4.0, 8.0, 4.0),
+            sign("Bench", center=(6.0, 0.0, 0.5), size=(0.02, 4.0, 0.4)),
+        ],
+        landmarks={"bench": ["Bench"]},
+        name="bench",
+    )
+    return load_scenario(root)
+
+
+def _robot(**kw: float) -> pictures.Body:
+    args = {"radius_m": 0.3, "eye_height_m": 1.25, "head_clearance_m": 0.15, **kw}
+    return pictures.Body(x=ROBOT_XY[0], y=ROBOT_XY[1], rgba=(0.12, 0.37, 0.75, 1.0), **args)
+
+
+def _rectangle_sr(depth: float, y: tuple[float, float], z: tuple[float, float]) -> float:
+    """Exact solid angle of a rectangle facing the eye in a plane ``depth`` ahead of it."""
+
+    def corner(a: float, b: float) -> float:
+        return math.atan2(a * b, depth * math.sqrt(depth**2 + a * a + b * b))
+
+    return corner(y[1], z[1]) - corner(y[0], z[1]) - corner(y[1], z[0]) + corner(y[0], z[0])
+
+
+@needs_egl
+def test_the_robot_s_cylinder_hides_what_is_behind_it_in_the_view_and_its_score(
+    bench: Scenario,
+) -> None:
+    """The robot stands 2 m ahead of the visitor's eyes, between them and a 4 m wide bench
+    whose top is below the robot's head: the view's landmark outline and the printed score
+    both lose the strip behind the cylinder (radius 0.3 m, floor to 1.25 + 0.15 m)."""
+    views = ViewRenderer(bench, width_px=320, height_px=240)
+    free_rgb, free, _ = views.render(eye=VISITOR_EYE, target_index=0, bodies=())
+    rgb, mask, _ = views.render(eye=VISITOR_EYE, target_index=0, bodies=(_robot(),))
+    # independent estimate: the tangents from the eye to the cylinder cut the bench's plane
+    # at ±D·tan(asin(r / d)); each image row of the bench is linear in y, so that is the
+    # fraction of its pixels the body hides
+    d = ROBOT_XY[0] - VISITOR_EYE[0]
+    depth = BENCH_X - VISITOR_EYE[0]
+    strip = depth * math.tan(math.asin(0.3 / d))
+    expected = strip / BENCH_HALF_WIDTH
+    lost = 1.0 - mask.sum() / free.sum()
+    assert free.sum() > 2000
+    assert lost == pytest.approx(expected, rel=0.04)
+    assert not (mask & ~free).any()
+    # the hidden pixels are the middle of the bench, where the robot stands: both ends show
+    cols = np.flatnonzero(free.any(axis=0))
+    hidden_cols = np.flatnonzero(free.any(axis=0) & ~mask.any(axis=0))
+    assert cols.min() < hidden_cols.min() and hidden_cols.max() < cols.max()
+    assert abs(hidden_cols.mean() - 160) < 3
+    # ... and the colour view shows the robot there, in its colour, not the bench's
+    behind = free & ~mask
+    assert (rgb[behind][:, 2].astype(int) - rgb[behind][:, 0]).mean() > 60  # blue
+    assert (free_rgb[behind][:, 0].astype(int) - free_rgb[behind][:, 2]).mean() > 60  # orange
+
+    # the printed score: rays with the planner's cylinder, against the exact rectangles
+    caster = SceneRaycaster(bench)
+    z = (BENCH_Z[0] - VISITOR_EYE[2], BENCH_Z[1] - VISITOR_EYE[2])
+    full = _rectangle_sr(depth, (-BENCH_HALF_WIDTH, BENCH_HALF_WIDTH), z)
+    shadow = _rectangle_sr(depth, (-strip, strip), z)
+    body_view = pictures.View(title="v", eye=VISITOR_EYE, bodies=(_robot(),), threshold=0.5)
+    free_view = pictures.View(title="v", eye=VISITOR_EYE, bodies=())
+    seen = pictures.view_solid_angle_sr(caster, body_view, 0, floor_z=0.0, rays=4096)
+    alone = pictures.view_solid_angle_sr(caster, free_view, 0, floor_z=0.0, rays=4096)
+    assert alone == pytest.approx(full, rel=0.02)
+    assert seen == pytest.approx(full - shadow, rel=0.03)
+    text = pictures._score_text(seen, body_view, "robot")
+    assert text.startswith(f"visibility {seen / pictures.VISIBILITY_UNIT_SR:.2f} ")
+    assert "robot's body as occluder" in text and "needs ≥ 0.50" in text
+    # a robot short enough for the line of sight to pass over its head hides nothing
+    _, over, _ = views.render(
+        eye=VISITOR_EYE, target_index=0, bodies=(_robot(eye_height_m=0.5, head_clearance_m=0.1),)
+    )
+    assert np.array_equal(over, free)
+
+
+@needs_egl
+def test_the_planned_views_print_the_scores_the_planner_measured(
+    scene: tuple[Path, Path],
+) -> None:
+    """The score under each planned view is the planner's own re-measurement (same rays,
+    same bodies), so what the picture says is what the constraints checked."""
+    scenario = load_scenario(scene[0])
+    planner = Planner(scenario, cache_dir=scene[1])
+    request = PlanRequest.model_validate(REQUEST)
+    result = planner.plan(request)
+    assert result.status == "ok", result.reason
+    visitor_views, guide_views = pictures._views(scenario, request, result)
+    caster = SceneRaycaster(scenario)
+    index = scenario.landmark(result.landmark or "").index
+    rays = request.params.verification_rays
+    for view, term in ((visitor_views[-1], "visitor_score"), (guide_views[-1], "guide_score")):
+        (body,) = view.bodies
+        assert body.height_m == pytest.approx(body.eye_height_m + request.params.head_clearance_m)
+        sr = pictures.view_solid_angle_sr(caster, view, index, floor_z=0.0, rays=rays)
+        if term in result.cost_terms:
+            assert sr / pictures.VISIBILITY_UNIT_SR == pytest.approx(
+                result.cost_terms[term], rel=1e-3, abs=1e-3
+            )
+    assert visitor_views[-1].bodies[0].radius_m == request.guide_model.body_radius_m
+    assert guide_views[-1].bodies[0].radius_m == request.visitor_model.body_radius_m
+
+
+# --- the pointing triangle's angles on the plan ---------------------------------------------
+
+
+def _placed(
+    guide: tuple[float, float], visitor: tuple[float, float], **params: object
+) -> tuple[PlanRequest, PlanResult]:
+    request = PlanRequest.model_validate({**REQUEST, "params": params})
+    result = PlanResult(
+        status="ok",
+        guide=Pose2(x=guide[0], y=guide[1], yaw=0.0),
+        visitor=Pose2(x=visitor[0], y=visitor[1], yaw=0.0),
+        landmark="sign_a",
+        cost=1.0,
+    )
+    return request, result
+
+
+def _angle_texts(fig: Figure) -> dict[str, str]:
+    out = {}
+    for ax in fig.axes:
+        for t in ax.texts:
+            m = re.match(r"(a[123]) ", t.get_text())
+            if m:
+                out[m.group(1)] = t.get_text()
+    return out
+
+
+def _law_of_cosines_deg(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> float:
+    """The angle at p of the triangle pqr, from its side lengths."""
+    a, b, c = np.linalg.norm(q - r), np.linalg.norm(p - q), np.linalg.norm(p - r)
+    return math.degrees(math.acos((b * b + c * c - a * a) / (2 * b * c)))
+
+
+@pytest.mark.parametrize(
+    ("guide", "visitor", "window"),
+    [((6.85, 3.73), (7.0, 3.0), "in"), ((7.0, 3.0), (7.0, 2.2), "outside")],
+)
+def test_plan_draws_the_triangle_s_angles_summing_to_180(
+    scene: tuple[Path, Path],
+    guide: tuple[float, float],
+    visitor: tuple[float, float],
+    window: str,
+) -> None:
+    scenario = load_scenario(scene[0])
+    request, result = _placed(guide, visitor)
+    fig = Figure(figsize=(9, 7), dpi=100)
+    ax = fig.add_subplot(1, 1, 1)
+    labels = pictures.draw_plan(ax, scenario=scenario, navgrid=None, request=request, result=result)
+    assert labels[0].text == "sign_a"  # the pointed landmark's label is still placed first
+    pictures._finish_with_labels(fig, [(ax, labels)])
+    texts = _angle_texts(fig)
+    assert sorted(texts) == ["a1", "a2", "a3"]
+    values: dict[str, int] = {}
+    for name, text in texts.items():
+        m = re.match(r"a\d (\d+)°", text)
+        assert m is not None, text
+        values[name] = int(m.group(1))
+    assert sum(values.values()) == 180
+    # each value is the 3-D angle, eyes at their heights, landmark at its centre
+    g = np.array([*guide, request.guide_model.eye_height_m])
+    v = np.array([*visitor, request.visitor_model.eye_height_m])
+    c = scenario.landmark("sign_a").center
+    assert values["a1"] == pytest.approx(_law_of_cosines_deg(c, g, v), abs=1.0)
+    assert values["a2"] == pytest.approx(_law_of_cosines_deg(v, g, c), abs=1.0)
+    assert values["a3"] == pytest.approx(_law_of_cosines_deg(g, v, c), abs=1.0)
+    assert f"({window} window 80±15°)" in texts["a2"]
+    assert (window == "in") == (65.0 <= _law_of_cosines_deg(v, g, c) <= 95.0)
+    # an arc in each corner, and the labels readable: no two overlap
+    from matplotlib.patches import Arc
+
+    assert sum(isinstance(p, Arc) for p in ax.patches) == 3
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    boxes = [t.get_window_extent(renderer) for t in ax.texts if t.get_text()]
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert pictures._area(a, b) == 0.0
+
+
+def test_the_a2_window_follows_the_params(scene: tuple[Path, Path]) -> None:
+    scenario = load_scenario(scene[0])
+    off = pictures.pointing_triangle_angles(
+        scenario, *_placed((7.0, 3.0), (7.0, 2.2), side_by_side=False)
+    )
+    assert off is not None and off.window_deg is None and off.a2_in_window is None
+    assert off.texts()[1] == f"a2 {off.shown_deg[1]}°"
+    wide = pictures.pointing_triangle_angles(
+        scenario,
+        *_placed((7.0, 3.0), (7.0, 2.2), side_by_side_tolerance_rad=math.radians(60.0)),
+    )
+    assert wide is not None and wide.a2_in_window
+    assert "(in window 80±60°)" in wide.texts()[1]
+    # the title repeats them, and a plan without a placement has none
+    assert pictures.pointing_triangle_angles(scenario, *_no_solution(scenario)) is None
+
+
+def test_a_node_of_several_landmarks_takes_the_first_one_s_colour(tmp_path: Path) -> None:
+    root = make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(0.0, 0.0, 4.0, 4.0),
+            sign("Door1", center=(3.9, 1.5, 1.0), size=(0.05, 0.8, 2.0)),
+            sign("Door2", center=(3.9, 2.5, 1.0), size=(0.05, 0.8, 2.0)),
+            box("Wall", (0.0, 3.9, 0.0), (4.0, 4.0, 2.5)),
+        ],
+        landmarks={"door_2": ["Door2"], "doors": ["Door?"], "door_1": ["Door1"]},
+    )
+    colours = pictures._role_colours(load_scenario(root))
+    palette = [mcolors.to_rgba(c) for c in pictures.LANDMARK_PALETTE]
+    assert colours["Door2"] == palette[0]  # door_2 and doors: door_2 comes first
+    assert colours["Door1"] == palette[1]  # doors and door_1: doors comes first
+    assert colours["Wall"] == pictures.WALL_RGBA and colours["Floor"] == pictures.FLOOR_RGBA

@@ -21,6 +21,7 @@ from svp.models import (
 )
 from svp.navgrid import build_navgrid
 from svp.planner import Planner
+from svp.raycast import SceneRaycaster
 from svp.render import (
     CubeMapRenderer,
     RenderUnavailableError,
@@ -29,7 +30,7 @@ from svp.render import (
     egl_status,
     face_solid_angles_sr,
 )
-from svp.scenario import load_scenario
+from svp.scenario import FaceLandmarks, load_scenario
 from svp.visibility import BACKENDS, build_visibility_grid
 from tests.svp.scenes import box, floor_box, make_scene, sign, wall_with_door
 
@@ -45,9 +46,7 @@ def _arrays(occluders: list[trimesh.Trimesh], landmarks: list[trimesh.Trimesh]) 
     merged = trimesh.util.concatenate(meshes)
     assert isinstance(merged, trimesh.Trimesh)
     return SceneArrays.from_mesh(
-        mesh=merged,
-        face_landmark=np.concatenate(owner),
-        n_landmarks=len(landmarks),
+        mesh=merged, face_landmarks=FaceLandmarks.single(np.concatenate(owner), len(landmarks))
     )
 
 
@@ -258,3 +257,120 @@ def test_bad_arguments_are_refused(tmp_path: Path) -> None:
         build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], face_px=1)
     with pytest.raises(ValueError, match="workers"):
         build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], workers=0)
+
+
+def _rectangle_sr(depth_m: float, y: tuple[float, float], z: tuple[float, float]) -> float:
+    """Exact solid angle of a rectangle [y0, y1] x [z0, z1] in a plane ``depth_m`` ahead of the
+    eye, facing it (the eye at y = z = 0): atan(ab / (d·√(d² + a² + b²))) for a corner at the
+    foot of the perpendicular, signed sums for the others."""
+
+    def corner(a: float, b: float) -> float:
+        return math.atan2(a * b, depth_m * math.sqrt(depth_m**2 + a * a + b * b))
+
+    (y0, y1), (z0, z1) = y, z
+    return corner(y1, z1) - corner(y0, z1) - corner(y1, z0) + corner(y0, z0)
+
+
+def _shared_panels_scene(tmp_path: Path) -> Path:
+    """Two door panels 6 m east of the eyes (y 0..5, z 1.5) at x 6: ``door_1`` and ``door_2``,
+    the group landmark ``door_?`` naming both (by pattern) and ``door_1_and_sign`` sharing
+    door 1 with a sign above it: every panel belongs to two or three landmarks."""
+    return make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(-1.0, -3.0, 8.0, 3.0),
+            sign("Door1", center=(6.0, -0.35, 1.5), size=(0.02, 0.5, 0.6)),
+            sign("Door2", center=(6.0, 0.35, 1.5), size=(0.02, 0.5, 0.6)),
+            sign("Sign", center=(6.0, -0.35, 2.1), size=(0.02, 0.5, 0.3)),
+            box("Post", (2.9, -2.0, 0.0), (3.1, -1.8, 2.5)),  # an occluder nobody names
+        ],
+        landmarks={
+            "door_1": ["Door1"],
+            "door_2": ["Door2"],
+            "door_?": ["Door?"],
+            "door_1_and_sign": ["Door1", "Sign"],
+        },
+        name="shared",
+    )
+
+
+@needs_egl
+@pytest.mark.parametrize(
+    ("face_px", "refine_below_px", "rel"),
+    # measured: plain 256 px faces 3.6 % off at worst, 128 px ones with tiles 0.9 %
+    [(256, 0, 0.05), (128, render.REFINE_BELOW_PX, 0.015)],
+)
+def test_a_face_shared_by_several_landmarks_counts_for_each(
+    tmp_path: Path, face_px: int, refine_below_px: int, rel: float
+) -> None:
+    """INTERFACES.md: a pixel on a face of several landmarks counts for every one of them. A
+    group landmark measures the sum of its members, and each member its exact rectangle (with
+    one owner per face, the members read 0: the last landmark took the faces)."""
+    scenario = load_scenario(_shared_panels_scene(tmp_path))
+    names = [lm.name for lm in scenario.landmarks]
+    d1, d2, group, d1_sign = (
+        names.index(n) for n in ("door_1", "door_2", "door_?", "door_1_and_sign")
+    )
+    assert scenario.face_landmarks.groups.shape == (3, 4)  # {d1, ?, d1_sign}, {d2, ?}, {d1_sign}
+    renderer = CubeMapRenderer(
+        arrays=SceneArrays.from_scenario(scenario),
+        face_px=face_px,
+        refine_below_px=refine_below_px,
+    )
+    caster = SceneRaycaster(scenario)
+    eyes = np.array([[0.0, 0.0, 1.5], [0.5, 0.9, 1.2]])
+    for eye in eyes:
+        sr = renderer.solid_angles_sr(eye)
+        depth = 6.0 - 0.01 - eye[0]  # the panels' front faces
+        rect = {
+            "door_1": ((-0.6, -0.1), (1.2, 1.8)),
+            "door_2": ((0.1, 0.6), (1.2, 1.8)),
+            "sign": ((-0.6, -0.1), (1.95, 2.25)),
+        }
+        exact = {
+            k: _rectangle_sr(depth, (y0 - eye[1], y1 - eye[1]), (z0 - eye[2], z1 - eye[2]))
+            for k, ((y0, y1), (z0, z1)) in rect.items()
+        }
+        assert sr[d1] == pytest.approx(exact["door_1"], rel=rel)
+        assert sr[d2] == pytest.approx(exact["door_2"], rel=rel)
+        # the same pixels (without tiles), or each on its own tile
+        assert sr[group] == pytest.approx(
+            sr[d1] + sr[d2], rel=1e-9 if not refine_below_px else 0.01
+        )
+        assert sr[d1_sign] == pytest.approx(exact["door_1"] + exact["sign"], rel=rel)
+        # the ray backend counts the shared faces the same way
+        for li in (d1, d2, group, d1_sign):
+            rays = caster.landmark_solid_angles(eye[None], li, rays=16384)[0]
+            assert sr[li] == pytest.approx(rays, rel=rel + 0.01)
+    if refine_below_px:
+        assert renderer.tiles_rendered >= 4  # each landmark, shared faces and all, on a tile
+
+
+@needs_egl
+def test_landmark_mask_holds_the_landmark_s_own_faces_whatever_their_group(
+    tmp_path: Path,
+) -> None:
+    scenario = load_scenario(_shared_panels_scene(tmp_path))
+    names = [lm.name for lm in scenario.landmarks]
+    seg = render.SegmentationRenderer(
+        arrays=SceneArrays.from_scenario(scenario), width_px=96, height_px=64, yfov_rad=0.4
+    )
+    pose = render.camera_pose(
+        np.array([0.0, 0.0, 1.65]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    )
+    masks = {n: seg.render_landmark_mask(pose, names.index(n)) for n in names}
+    codes = seg.render_groups(pose)
+    members = seg.members(codes)
+    for n in names:
+        assert masks[n].any()
+        assert np.array_equal(masks[n], members[..., names.index(n)])  # solo and full map agree
+    assert not (masks["door_1"] & masks["door_2"]).any()
+    assert np.array_equal(masks["door_?"], masks["door_1"] | masks["door_2"])
+    assert (masks["door_1_and_sign"] & ~masks["door_1"]).any()  # the sign above
+    assert np.array_equal(masks["door_1_and_sign"] & masks["door_?"], masks["door_1"])
+    # a body in front hides the landmark in that render only
+    body = trimesh.creation.cylinder(radius=0.3, height=2.0)
+    body.apply_translation([3.0, -0.35, 1.0])
+    hidden = seg.render_landmark_mask(pose, names.index("door_1"), occluders=[body])
+    assert hidden.sum() < 0.5 * masks["door_1"].sum()
+    assert np.array_equal(seg.render_landmark_mask(pose, names.index("door_1")), masks["door_1"])

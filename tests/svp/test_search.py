@@ -29,63 +29,59 @@ def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | No
         c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
         return math.acos(max(-1.0, min(1.0, c)))
 
-    n = 4
     for giy in range(ny):
         for gix in range(nx):
             dg = p.d_guide_m[giy, gix]
             db = p.d_base_m[giy, gix]
             if not p.free[giy, gix] or not (db < gm.max_range_m or db == 0):
                 continue
-            for dy in range(-n, n + 1):
-                for dx in range(-n, n + 1):
-                    dist = math.hypot(dy, dx) * res
-                    ring_ok = (dist - pr.interaction_distance_m) ** 2 < (
-                        pr.interaction_distance_m * pr.interaction_tolerance
-                    ) ** 2
-                    if not ring_ok or dist < max(pr.collision_distance_m, 0.55):
+            # the visitor at D_I in each of K directions, read from the cell it stands in
+            for k in range(pr.visitor_directions):
+                theta = 2.0 * math.pi * k / pr.visitor_directions
+                vx = gix * res + pr.interaction_distance_m * math.cos(theta)
+                vy = giy * res + pr.interaction_distance_m * math.sin(theta)
+                viy, vix = round(vy / res), round(vx / res)
+                if not (0 <= viy < ny and 0 <= vix < nx) or not p.free[viy, vix]:
+                    continue
+                dv = p.d_visitor_m[viy, vix]
+                if not math.isfinite(dv):
+                    continue
+                ge = np.array([gix * res, giy * res, gm.eye_height_m])
+                ve = np.array([vx, vy, vm.eye_height_m])
+                for e, lm in enumerate(p.entry_landmark):
+                    c = p.landmark_center[lm]
+                    if p.guide_score[lm, giy, gix] < pr.v_min_guide:
                         continue
-                    viy, vix = giy + dy, gix + dx
-                    if not (0 <= viy < ny and 0 <= vix < nx) or not p.free[viy, vix]:
+                    if p.visitor_score[lm, viy, vix] < pr.v_min_visitor / vm.acuity:
                         continue
-                    dv = p.d_visitor_m[viy, vix]
-                    if not math.isfinite(dv):
+                    elev = math.atan2(c[2] - ge[2], math.hypot(*(c[:2] - ge[:2])))
+                    if elev > gm.max_pointing_elevation_rad:
                         continue
-                    ge = np.array([gix * res, giy * res, gm.eye_height_m])
-                    ve = np.array([vix * res, viy * res, vm.eye_height_m])
-                    for e, lm in enumerate(p.entry_landmark):
-                        c = p.landmark_center[lm]
-                        if p.guide_score[lm, giy, gix] < pr.v_min_guide:
-                            continue
-                        if p.visitor_score[lm, viy, vix] < pr.v_min_visitor / vm.acuity:
-                            continue
-                        elev = math.atan2(c[2] - ge[2], math.hypot(*(c[:2] - ge[:2])))
-                        if elev > gm.max_pointing_elevation_rad:
-                            continue
-                        t_guide = max(dg / gm.speed_mps, dv / vm.speed_mps)
-                        t_ret = db / gm.speed_mps
-                        if t_guide + t_ret + p.entry_duration_s[e] >= pr.t_max_s:
-                            continue
-                        a1 = angle(ge - c, ve - c)
-                        a2 = angle(ge - ve, c - ve)
-                        a3 = angle(ve - ge, c - ge)
-                        window = abs(a2 - pr.side_by_side_angle_rad)
-                        if pr.side_by_side and window > pr.side_by_side_tolerance_rad:
-                            continue
-                        dd = p.d_destination_m[p.entry_destination[e], viy, vix]
-                        deficit = max(0.0, pr.v_desired - p.visitor_score[lm, viy, vix] * vm.acuity)
-                        penalty = pr.guiding_penalty_s if dv >= pr.guiding_threshold_m else 0.0
-                        t_indic = p.entry_duration_s[e] + pr.k_complexity_s * p.entry_complexity[e]
-                        base = (
-                            (t_guide + t_indic) * (kv + kg)
-                            + dd / vm.speed_mps * kv
-                            + t_ret * kg
-                            + pr.k_visibility * deficit
-                            + penalty
-                            + 1.0
-                        )
-                        cost = base * (a1 * pr.k_a1 + a2 * pr.k_a2 + a3 * pr.k_a3)
-                        if cost < best:
-                            best, arg = cost, (giy, gix, viy * nx + vix, e)
+                    t_guide = max(dg / gm.speed_mps, dv / vm.speed_mps)
+                    t_ret = db / gm.speed_mps
+                    if t_guide + t_ret + p.entry_duration_s[e] >= pr.t_max_s:
+                        continue
+                    a1 = angle(ge - c, ve - c)
+                    a2 = angle(ge - ve, c - ve)
+                    a3 = angle(ve - ge, c - ge)
+                    window = abs(a2 - pr.side_by_side_angle_rad)
+                    if pr.side_by_side and window > pr.side_by_side_tolerance_rad:
+                        continue
+                    dd = p.d_destination_m[p.entry_destination[e], viy, vix]
+                    deficit = max(0.0, pr.v_desired - p.visitor_score[lm, viy, vix] * vm.acuity)
+                    penalty = pr.guiding_penalty_s if dv >= pr.guiding_threshold_m else 0.0
+                    t_indic = p.entry_duration_s[e] + pr.k_complexity_s * p.entry_complexity[e]
+                    base = (
+                        (t_guide + t_indic) * (kv + kg)
+                        + dd / vm.speed_mps * kv
+                        + t_ret * kg
+                        + pr.k_visibility * deficit
+                        + penalty
+                        + 1.0
+                    )
+                    cost = base * (a1 * pr.k_a1 + a2 * pr.k_a2 + a3 * pr.k_a3)
+                    if cost < best:
+                        best, arg = cost, (giy, gix, viy * nx + vix, e)
     return best, arg
 
 
@@ -187,32 +183,33 @@ def test_propagation_stays_within_range_plus_one_shell() -> None:
     )
     ev = evaluate(p)
     out = propagation(ev)
-    # counted by hand: guide cells within 2 m of path, times the ring offsets at 0.75 m +- 20 %
-    # beyond 0.7 m (at 0.4 m: the 4 at two cells straight, the 8 at (1, 2)) with a free
-    # visitor cell; the shell of out-of-range and wall states the propagation closes is not
-    # counted (Table I counts states)
-    offsets = [(dy, dx) for dy in range(-3, 4) for dx in range(-3, 4)]
-    ring = [
-        o
-        for o in offsets
-        if (math.hypot(*o) * 0.4 - 0.75) ** 2 < 0.15**2 and math.hypot(*o) * 0.4 >= 0.7
+    # counted by hand: guide cells within 2 m of path, times the 24 directions at 0.75 m whose
+    # spot falls in a free cell; the shell of out-of-range and wall states the propagation
+    # closes is not counted (Table I counts states)
+    spots = [
+        (
+            round(0.75 * math.sin(k * math.pi / 12) / 0.4),
+            round(0.75 * math.cos(k * math.pi / 12) / 0.4),
+        )
+        for k in range(24)
     ]
-    assert len(ring) == 12
     expected = sum(
         1
         for iy in range(30)
         for ix in range(30)
         if free[iy, ix] and p.d_base_m[iy, ix] < 2.0
-        for dy, dx in ring
+        for dy, dx in spots
         if free[iy + dy, ix + dx]
     )
+    assert expected > 24 * 50
     assert out.states_explored == expected
 
 
 def test_propagation_cannot_cross_states_it_must_not_expand() -> None:
-    """Two rooms joined by a diagonal one-cell passage: at 0.8 m the visitor can only stand on a
-    side cell of the guide, always a wall in the passage, so those states are closed unexpanded.
-    The exhaustive search finds the far room; the propagation never gets there."""
+    """Two rooms joined by a diagonal one-cell passage: with the visitor in four directions
+    only (along the axes, as on the paper's 0.8 m grid), the visitor's spot is always a wall
+    in the passage, so those states are closed unexpanded. The exhaustive search finds the far
+    room; the propagation never gets there."""
     n = 14
     free = np.zeros((n, n), dtype=bool)
     free[1:5, 1:5] = True
@@ -230,7 +227,7 @@ def test_propagation_cannot_cross_states_it_must_not_expand() -> None:
         destination=(12, 12),
         resolution_m=0.8,
         guide_model=GuideModel(max_range_m=20.0),
-        params=PlannerParams(resolution_m=0.8, t_max_s=300.0),
+        params=PlannerParams(resolution_m=0.8, t_max_s=300.0, visitor_directions=4),
     )
     ev = evaluate(p)
     best = exhaustive(ev)
