@@ -64,6 +64,7 @@ class PlannerApi(Protocol):
         visitor_model: VisitorModel | None = None,
         guide_model: GuideModel | None = None,
         params: PlannerParams | None = None,
+        base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest: ...
 
 

@@ -167,6 +167,9 @@ class PlanPlacement(TaskBehaviour):
             visitor_model=visitor_model_from(visitor),
             guide_model=self.ctx.guide_model,
             params=self.ctx.params,
+            # range and return from the robot's base, not from wherever a re-plan finds it,
+            # so the robot never ends up more than D_max from home
+            base_xy=(self.ctx.scenario.base.x, self.ctx.scenario.base.y),
         )
         excluded: list[str] = self.get("excluded") or []
         if excluded:

@@ -86,6 +86,29 @@ class Remeasurer:
                 )
         return out / VISIBILITY_UNIT_SR
 
+    def spots_clear(
+        self, *, xy: np.ndarray, radius_m: float, floor_z: float, top_m: float
+    ) -> np.ndarray:
+        """bool[n]: whether a body of ``radius_m`` standing at each spot touches no geometry
+        (horizontal rays from its axis, 16 directions at 5 heights between a step and ``top_m``
+        above the floor). The visitor does not stand on a cell centre, so the navigation grid's
+        clearance does not cover the spot itself."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        n = len(xy)
+        if n == 0:
+            return np.zeros(0, dtype=bool)
+        angles = np.arange(16) * (2.0 * np.pi / 16)
+        heights = np.linspace(0.15, max(0.2, top_m), 5)
+        dirs = np.stack([np.cos(angles), np.sin(angles), np.zeros(16)], axis=1)
+        origins = np.zeros((n, 5, 16, 3))
+        origins[..., 0] = xy[:, None, None, 0]
+        origins[..., 1] = xy[:, None, None, 1]
+        origins[..., 2] = floor_z + heights[None, :, None]
+        d = np.broadcast_to(dirs[None, None], (n, 5, 16, 3)).reshape(-1, 3)
+        with self._lock:
+            hit = self._raycaster().hit_within(origins.reshape(-1, 3), d, radius_m)
+        return np.asarray(~hit.reshape(n, -1).any(axis=1))
+
     def pair_scores(
         self,
         *,

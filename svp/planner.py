@@ -120,8 +120,10 @@ class Planner:
         visitor_model: VisitorModel | None = None,
         guide_model: GuideModel | None = None,
         params: PlannerParams | None = None,
+        base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest:
-        """A request for one of the scenario's destinations, its routes as the landmarks."""
+        """A request for one of the scenario's destinations, its routes as the landmarks
+        (``base_xy``: where the robot returns; None: where it stands now)."""
         try:
             dest = self.scenario.destination(destination)
             landmarks = self.scenario.landmark_requests(destination)
@@ -133,6 +135,7 @@ class Planner:
                 visitor=Point2(x=visitor_xy[0], y=visitor_xy[1]),
                 destination=Point2(x=dest.position[0], y=dest.position[1]),
                 landmarks=landmarks,
+                base=None if base_xy is None else Point2(x=base_xy[0], y=base_xy[1]),
                 visitor_model=visitor_model or VisitorModel(),
                 guide_model=guide_model or GuideModel(),
                 params=params or PlannerParams(),
@@ -310,6 +313,15 @@ class Planner:
             rays=p.params.verification_rays,
         )
 
+    def _visitor_spots_clear(self, p: Problem, xy: np.ndarray) -> np.ndarray:
+        vm = p.visitor_model
+        return self._remeasure.spots_clear(
+            xy=xy,
+            radius_m=vm.body_radius_m,
+            floor_z=p.floor_z,
+            top_m=vm.eye_height_m + p.params.head_clearance_m,
+        )
+
     def _verifier(self, ev: Evaluation) -> Verifier:
         p = ev.problem
         thr_v = visitor_threshold(p.params, p.visitor_model)
@@ -321,7 +333,9 @@ class Planner:
                 ev.visitor_xy[states],
                 p.entry_landmark[entries],
             )
-            return (gs >= p.params.v_min_guide) & (vs >= thr_v), vs
+            ok = (gs >= p.params.v_min_guide) & (vs >= thr_v)
+            ok &= self._visitor_spots_clear(p, ev.visitor_xy[states])
+            return ok, vs
 
         return verify
 
@@ -427,6 +441,7 @@ class Planner:
             valid &= (
                 np.abs(terms.a2_rad - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
             )
+        valid &= self._visitor_spots_clear(p, v[None, :])[0]
         if not valid.any():
             log.info("plan: the start is not a valid placement, looking for one")
             return None
@@ -482,7 +497,6 @@ class _Placement:
         cost_terms["d_visitor_m"] = self.d_visitor_m
         cost_terms["guide_score"] = float(gs[lm])
         cost_terms["visitor_score"] = float(vs[lm])
-        moved = bool(np.hypot(*(g_xy - np.array(request.guide.as_tuple()))) > 1e-9)
         return PlanResult(
             status="ok",
             guide=Pose2(x=round(float(g_xy[0]), 9), y=round(float(g_xy[1]), 9), yaw=yaw_g),
@@ -492,9 +506,9 @@ class _Placement:
             visible_landmarks=visible,
             cost=float(self.terms.cost[0]),
             cost_terms=cost_terms,
-            guiding=bool(
-                (moved and self.d_guide_m > 0.0) or self.d_visitor_m >= p.params.guiding_threshold_m
-            ),
+            # guiding (§II): the visitor is asked to walk with the robot (the authors: 0.4 m
+            # or more); the robot alone taking a step beside the visitor is not guiding
+            guiding=bool(self.d_visitor_m >= p.params.guiding_threshold_m),
             states_explored=outcome.states_explored,
             candidates_rejected=self.rejected,
             search=outcome.search,

@@ -217,6 +217,20 @@ class SceneRaycaster:
             np.ascontiguousarray((directions / norm).astype(np.float32)),
         )
 
+    def hit_within(
+        self, origins: np.ndarray, directions: np.ndarray, distance_m: float
+    ) -> np.ndarray:
+        """bool [n]: whether each ray hits any face within ``distance_m``."""
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        norm = np.linalg.norm(directions, axis=1, keepdims=True)
+        groups = self._groups(
+            np.ascontiguousarray(self._to_embree(origins)),
+            np.ascontiguousarray((directions / norm).astype(np.float32)),
+            np.full(len(origins), distance_m * self._scale, dtype=np.float32),
+        )
+        return np.asarray(groups != NOTHING)
+
     def landmark_solid_angles(
         self,
         eyes_xyz: np.ndarray,

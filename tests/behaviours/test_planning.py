@@ -3,9 +3,11 @@ agent; pre-emption discards the pending plan."""
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass, field
 
+import pytest
 from py_trees.common import Status
 
 from behaviours.perception import VisitorToBlackboard
@@ -40,6 +42,7 @@ class GatedPlanner:
         visitor_model: VisitorModel | None = None,
         guide_model: GuideModel | None = None,
         params: PlannerParams | None = None,
+        base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest:
         return self.desk.planner.request_for(
             destination,
@@ -48,6 +51,7 @@ class GatedPlanner:
             visitor_model=visitor_model,
             guide_model=guide_model,
             params=params,
+            base_xy=base_xy,
         )
 
 
@@ -76,7 +80,9 @@ def test_plan_for_the_office_guides_the_visitor_around_the_screen(
     assert harness.run(plan_node) == Status.SUCCESS
     plan: PlanResult = harness.get("plan")
     assert plan.guiding and plan.landmark == "office_sign"
-    assert plan.visitor is not None and plan.visitor.y > 3.3  # past the screen at y = 3.2
+    # round the screen (x 1.0..3.4, y 3.2..3.3): north of it, or beyond its west end
+    assert plan.visitor is not None
+    assert plan.visitor.y > 3.3 or plan.visitor.x < 1.0 - 0.25
     assert harness.get("landmark") == "office_sign"
 
 
@@ -154,3 +160,31 @@ def test_visitor_model_follows_perception_and_is_clamped() -> None:
     still = HumanState(visitor_id="v", x=0, y=0, speed_mps=0.0)
     assert visitor_model_from(still).speed_mps == VisitorModel().speed_mps
     assert visitor_model_from(None) == VisitorModel()
+
+
+def test_a_replan_away_from_base_measures_range_and_return_from_the_base(
+    harness: Harness, peers: FakePeers, desk: Desk
+) -> None:
+    """The robot has guided 1.5 m away when it plans again: the request still names the
+    scenario's base, so D_max and T_Return count from home, not from where it stands."""
+    planner = GatedPlanner(desk=desk)
+    planner.gate.set()
+    _with_planner(harness, planner)
+    base = desk.scenario.base
+    peers.robot_xy = (base.x + 1.5, base.y)
+    assert harness.wait_for(
+        lambda: harness.bus.nav_state is not None and harness.bus.nav_state.x > base.x + 1.0
+    )
+    harness.request("hall")
+    _located(harness)
+    assert harness.run(PlanPlacement("Plan", ctx=harness.ctx)) == Status.SUCCESS
+    sent = planner.requests[0]
+    assert sent.base is not None and (sent.base.x, sent.base.y) == (base.x, base.y)
+    assert sent.guide.x == pytest.approx(base.x + 1.5)
+    plan: PlanResult = harness.get("plan")
+    assert plan.guide is not None
+    # the return leg is the planned guide position's path home, not to the re-plan's start
+    assert (
+        plan.cost_terms["t_return_s"] * GuideModel().speed_mps
+        >= math.hypot(plan.guide.x - base.x, plan.guide.y - base.y) - 1e-6
+    )
