@@ -5,7 +5,9 @@ For resolution 0.8 m and a robot range of 20, 10 and 5 m, and for 0.2 m, it prin
 explored and the median planning time of several runs beside the paper's figures, for the
 paper's propagation search and for the exhaustive one; the precompute time of the grids; and,
 over a batch of random requests, how often and by how much the propagation's answer is worse
-than the exhaustive optimum. ``--json`` prints one JSON object instead.
+than the exhaustive optimum. Every plan includes the ray re-measurement of its best candidates
+(bodies, true eye heights); the table says how many candidates it rejected, and the random
+batch how often it rejected any. ``--json`` prints one JSON object instead.
 
     python3 tools/bench_planner.py [mall|synthetic|PATH] [--runs 5] [--requests 40] [--json]
 """
@@ -118,15 +120,18 @@ def table_request(
     )
 
 
-def time_plan(planner: Planner, request: PlanRequest, runs: int) -> tuple[int, float, str]:
+def time_plan(
+    planner: Planner, request: PlanRequest, runs: int
+) -> tuple[int, float, str, int]:
     planner.plan(request)  # warm: grids loaded, caches filled
-    times, states, status = [], 0, ""
+    times, states, status, rejected = [], 0, "", 0
     for _ in range(runs):
         t0 = time.perf_counter()
         result = planner.plan(request)
         times.append(time.perf_counter() - t0)
         states, status = result.states_explored, result.status
-    return states, statistics.median(times), status
+        rejected = result.candidates_rejected
+    return states, statistics.median(times), status, rejected
 
 
 def random_requests(
@@ -168,6 +173,7 @@ def compare_searches(planner: Planner, requests: list[PlanRequest]) -> dict[str,
     stats: dict[str, Any] = {"requests": len(requests)}
     costs: dict[str, list[float | None]] = {}
     explored: dict[str, list[int]] = {}
+    rejected: list[int] = []
     for search in ("exhaustive", "propagation", "propagation_restart"):
         costs[search], explored[search] = [], []
         for req in requests:
@@ -176,6 +182,8 @@ def compare_searches(planner: Planner, requests: list[PlanRequest]) -> dict[str,
             )
             costs[search].append(r.cost if r.status == "ok" else None)
             explored[search].append(r.states_explored)
+            if search == "exhaustive":
+                rejected.append(r.candidates_rejected)
     best = costs["exhaustive"]
     solvable = [i for i, c in enumerate(best) if c is not None]
     stats["solvable"] = len(solvable)
@@ -196,7 +204,12 @@ def compare_searches(planner: Planner, requests: list[PlanRequest]) -> dict[str,
             "max_excess": max(excess) if excess else 0.0,
             "median_states": statistics.median(explored[search]),
         }
-    stats["exhaustive"] = {"median_states": statistics.median(explored["exhaustive"])}
+    stats["exhaustive"] = {
+        "median_states": statistics.median(explored["exhaustive"]),
+        "plans_with_rejections": sum(1 for r in rejected if r > 0),
+        "max_rejected": max(rejected, default=0),
+        "mean_rejected": statistics.fmean(rejected) if rejected else 0.0,
+    }
     return stats
 
 
@@ -238,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
             for radius, res in settings:
                 for search in ("propagation", "exhaustive"):
                     req = table_request(scenario, radius_m=radius, resolution_m=res, search=search)
-                    states, median_s, status = time_plan(planner, req, args.runs)
+                    states, median_s, status, rejected = time_plan(planner, req, args.runs)
                     paper = PAPER.get(radius) if res == 0.8 else None
                     rows.append(
                         {
@@ -248,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
                             "status": status,
                             "states": states,
                             "median_s": median_s,
+                            "rejected": rejected,
                             "paper_states": paper[0] if paper else None,
                             "paper_s": paper[1] if paper else None,
                         }
@@ -279,13 +293,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(scenario.spec.grid.eye_heights_m)} eye heights: {precompute_s:.1f} s"
     )
     print(f"{'radius':>7} {'res':>5} {'search':>12} {'status':>11} {'states':>8} {'median':>10}"
-          f"   {'paper states':>12} {'paper time':>10}")  # fmt: skip
+          f" {'rejected':>8}   {'paper states':>12} {'paper time':>10}")  # fmt: skip
     for r in rows:
         ps = f"{r['paper_states']:,}" if r["paper_states"] else "-"
         pt = f"{r['paper_s']:.2f} s" if r["paper_s"] else "-"
         print(
             f"{r['radius_m']:>5.0f} m {r['resolution_m']:>4.1f} {r['search']:>12} "
-            f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms   "
+            f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms "
+            f"{r['rejected']:>8}   "
             f"{ps:>12} {pt:>10}"
         )
     for res, c in comparisons.items():
@@ -299,7 +314,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{s['median_excess']:.1%}, max {s['max_excess']:.1%}; "
                 f"median states {s['median_states']:,.0f}"
             )
-        print(f"  {'exhaustive':>19}: median states {c['exhaustive']['median_states']:,.0f}")
+        e = c["exhaustive"]
+        print(
+            f"  {'exhaustive':>19}: median states {e['median_states']:,.0f}; the ray "
+            f"re-measurement rejected candidates in {e['plans_with_rejections']} of "
+            f"{c['requests']} plans (mean {e['mean_rejected']:.1f}, max {e['max_rejected']})"
+        )
     return 0
 
 

@@ -125,10 +125,12 @@ def test_landmark_seen_from_the_desk_no_guiding(in_hall: Callable[..., TaskSyste
     assert spoken[-1] == "farewell"
     route = next(u for u in said(system) if u["act"] == "route")
     assert route["text"] == system.scenario.route_text("cafe", "west_sign")
-    records = list(system.recorder.records)
-    assert "nav/goal" not in {r.key for r in records[: first_index(records, "gesture/point")]}
+    # eq. (1) decides (the start is not kept by default): the robot may take a step to stand
+    # side by side, the visitor is never asked to move
+    [plan] = [p for p in system.recorder.on("task/plan") if p["request_id"] == result.request_id]
+    assert not plan["result"]["guiding"]
     robot, visitor = positions_when_pointing(system)
-    assert dist(robot, system.scenario.base) < AT_M
+    assert dist(robot, plan["result"]["guide"]) < AT_M
     assert dist(visitor, {"x": 0.75, "y": 0.0}) < 1e-6  # never asked to move
     assert_back_at_base(system)
 

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from svp.scenario import Y_UP_TO_Z_UP
+from svp.raycast import SceneRaycaster
+from svp.scenario import Y_UP_TO_Z_UP, Scenario
 
 Vec3 = tuple[float, float, float]
 
@@ -294,15 +295,11 @@ def two_landmarks_scene(tmp_path: Path) -> Path:
 
 
 def caster_with_bodies(
-    scenario: object, bodies: Sequence[tuple[float, float, float, float]]
-) -> object:
+    scenario: Scenario, bodies: Sequence[tuple[float, float, float, float]]
+) -> SceneRaycaster:
     """A ray caster over the scenario's mesh with each body (x, y, radius, top z) added as a
     mesh cylinder (64 sides, floor to top): bodies occlude as ordinary geometry, without the
-    planner's analytic ray-cylinder code. Returns a ``svp.raycast.SceneRaycaster``."""
-    from svp.raycast import SceneRaycaster
-    from svp.scenario import FaceLandmarks, Scenario
-
-    assert isinstance(scenario, Scenario)
+    planner's analytic ray-cylinder code."""
     parts = [scenario.mesh]
     for x, y, r, top in bodies:
         c = trimesh.creation.cylinder(radius=r, height=top - scenario.floor_z, sections=64)
