@@ -486,10 +486,21 @@ class _Placement:
         center = p.landmark_center[lm]
         yaw_v = math.atan2(center[1] - v_xy[1], center[0] - v_xy[0])
         yaw_g = _bisector_yaw(g_xy, v_xy, center[:2])
-        # every requested landmark, re-measured here with the bodies: what both really see
+        # every requested landmark, re-measured here with the bodies: what both really see.
+        # Landmarks the grid shows at under half the thresholds from both spots' cells cannot
+        # pass once bodies are added (they only hide), and are not cast again.
         L = len(p.landmark_names)
-        gs, vs = planner._measure(p, np.tile(g_xy, (L, 1)), np.tile(v_xy, (L, 1)), np.arange(L))
-        seen = (gs >= p.params.v_min_guide) & (vs >= visitor_threshold(p.params, p.visitor_model))
+        thr_v = visitor_threshold(p.params, p.visitor_model)
+        gcell, vcell = _cell_index(p, g_xy), _cell_index(p, v_xy)
+        flat_g = p.guide_score.reshape(L, -1)[:, gcell]
+        flat_v = p.visitor_score.reshape(L, -1)[:, vcell]
+        maybe = (flat_g >= 0.5 * p.params.v_min_guide) & (flat_v >= 0.5 * thr_v)
+        maybe[lm] = True
+        gs, vs = np.zeros(L), np.zeros(L)
+        idx = np.flatnonzero(maybe)
+        n = len(idx)
+        gs[idx], vs[idx] = planner._measure(p, np.tile(g_xy, (n, 1)), np.tile(v_xy, (n, 1)), idx)
+        seen = (gs >= p.params.v_min_guide) & (vs >= thr_v)
         request_names = list(dict.fromkeys(lm_.name for lm_ in request.landmarks))
         visible = [n for n in request_names if seen[p.landmark_names.index(n)]]
         cost_terms = self.terms.at(0)
@@ -513,6 +524,14 @@ class _Placement:
             candidates_rejected=self.rejected,
             search=outcome.search,
         )
+
+
+def _cell_index(p: Problem, xy: np.ndarray) -> int:
+    """Flat index of the grid cell holding a point (clipped to the grid)."""
+    ny, nx = p.shape
+    ix = int(np.clip(np.floor((xy[0] - p.origin_xy[0]) / p.resolution_m + 0.5), 0, nx - 1))
+    iy = int(np.clip(np.floor((xy[1] - p.origin_xy[1]) / p.resolution_m + 0.5), 0, ny - 1))
+    return iy * nx + ix
 
 
 def _cost_of_choice(ev: Evaluation, choice: Choice) -> float:

@@ -327,3 +327,37 @@ def test_thresholds_below_the_grids_floor_are_refused(
     with pytest.raises(RequestError, match=match) as info:
         lift_planner.plan(req)
     assert "\n" not in str(info.value)
+
+
+# --- searches that disagree -----------------------------------------------------------------
+
+
+def test_a_propagation_that_finds_nothing_where_exhaustive_does_says_so(
+    lift_planner: Planner, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The propagation can miss plans (tests/svp/test_search.py builds a maze where it does);
+    when it does, the answer is never a silent no_solution: the reason says the exhaustive
+    search finds one, its cost, and what to ask for. Here the propagation is made to explore
+    nothing, so only the planner's reporting is under test."""
+    import svp.planner as planner_module
+    from svp.search import Evaluation, SearchName, SearchOutcome
+
+    def nothing_explored(ev: Evaluation, search: SearchName) -> SearchOutcome:
+        explored = np.zeros(len(ev.guide_cell), dtype=bool)
+        return SearchOutcome(search, None, None, math.inf, 1, explored)
+
+    req = lift_planner.request_for(
+        "lift",
+        guide_xy=(5.5, 2.5),
+        visitor_xy=(5.5, 3.25),
+        params=PlannerParams(search="propagation"),
+    )
+    ok = lift_planner.plan(req.model_copy(update={"params": PlannerParams()}))
+    assert ok.status == "ok" and ok.cost is not None
+    monkeypatch.setattr(planner_module, "run_search", nothing_explored)
+    result = lift_planner.plan(req)
+    assert result.status == "no_solution"
+    assert result.reason is not None
+    assert "exhaustive search finds one" in result.reason
+    assert f"cost {ok.cost:.2f}" in result.reason
+    assert "use search 'exhaustive'" in result.reason

@@ -423,6 +423,13 @@ def test_every_ok_plan_meets_every_constraint(
         )
         assert int(up[0]) == NOTHING and int(down[0]) == OTHER_GEOMETRY
     assert result.landmark in result.visible_landmarks
+    # every landmark said to be seen is seen by both, past the other's body (mesh cylinders)
+    for name in result.visible_landmarks:
+        index = scenario.landmark(name).index
+        both_v = with_guide.landmark_solid_angle(v, index) / VISIBILITY_UNIT_SR
+        both_g = with_visitor.landmark_solid_angle(g, index) / VISIBILITY_UNIT_SR
+        assert both_v >= 0.97 * params.v_min_visitor / acuity, name
+        assert both_g >= 0.97 * params.v_min_guide, name
 
 
 def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_map() -> None:
