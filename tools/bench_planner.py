@@ -120,9 +120,7 @@ def table_request(
     )
 
 
-def time_plan(
-    planner: Planner, request: PlanRequest, runs: int
-) -> tuple[int, float, str, int]:
+def time_plan(planner: Planner, request: PlanRequest, runs: int) -> tuple[int, float, str, int]:
     planner.plan(request)  # warm: grids loaded, caches filled
     times, states, status, rejected = [], 0, "", 0
     for _ in range(runs):
@@ -204,6 +202,19 @@ def compare_searches(planner: Planner, requests: list[PlanRequest]) -> dict[str,
             "max_excess": max(excess) if excess else 0.0,
             "median_states": statistics.median(explored[search]),
         }
+    # the same requests with eq. (1) alone (no side-by-side window): the robot may stand in
+    # front of the visitor, where its body hides the landmark, so the re-measurement works more
+    alone = [
+        planner.plan(
+            req.model_copy(update={"params": req.params.model_copy(update={"side_by_side": False})})
+        ).candidates_rejected
+        for req in requests
+    ]
+    stats["exhaustive_without_window"] = {
+        "plans_with_rejections": sum(1 for r in alone if r > 0),
+        "max_rejected": max(alone, default=0),
+        "mean_rejected": statistics.fmean(alone) if alone else 0.0,
+    }
     stats["exhaustive"] = {
         "median_states": statistics.median(explored["exhaustive"]),
         "plans_with_rejections": sum(1 for r in rejected if r > 0),
@@ -319,6 +330,11 @@ def main(argv: list[str] | None = None) -> int:
             f"  {'exhaustive':>19}: median states {e['median_states']:,.0f}; the ray "
             f"re-measurement rejected candidates in {e['plans_with_rejections']} of "
             f"{c['requests']} plans (mean {e['mean_rejected']:.1f}, max {e['max_rejected']})"
+        )
+        w = c["exhaustive_without_window"]
+        print(
+            f"  {'without the window':>19}: rejected candidates in {w['plans_with_rejections']} "
+            f"of {c['requests']} plans (mean {w['mean_rejected']:.1f}, max {w['max_rejected']})"
         )
     return 0
 
