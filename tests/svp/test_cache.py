@@ -207,3 +207,51 @@ def test_route_edits_keep_the_grids_landmark_edits_rebuild(
     assert load_scenario(root).landmark("sign_a").mesh.bounds[0][0] < 3.5
     build(load_scenario(root), cache)
     assert len(counting.calls) == 2
+
+
+def test_changed_grid_code_rebuilds(
+    tmp_path: Path, counting: CountingBackend, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Grids an older version of the ray caster built are not reused: the key holds a hash of
+    the source of every module that computes them."""
+    from svp import cache
+
+    scenario = load_scenario(small_scene(tmp_path))
+    store = tmp_path / "cache"
+    build(scenario, store)
+    build(scenario, store)
+    assert len(counting.calls) == 1
+    real = cache.grid_code_version("ray")
+    # the same source gives the same version; an edited module a new one
+    assert cache.grid_code_version("ray") == real
+    edited = tmp_path / "raycast_edited.py"
+    edited.write_bytes(Path(sys.modules["svp.raycast"].__file__ or "").read_bytes() + b"\n# x\n")
+    original_find_spec = cache.importlib.util.find_spec
+
+    def find_spec(name: str, *args: Any) -> Any:
+        spec = original_find_spec(name, *args)
+        if name == "svp.raycast" and spec is not None:
+            spec.origin = str(edited)
+        return spec
+
+    monkeypatch.setattr(cache.importlib.util, "find_spec", find_spec)
+    assert cache.grid_code_version("ray") != real
+    build(scenario, store)
+    assert len(counting.calls) == 2
+
+
+def test_render_settings_are_part_of_the_key(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from svp import cache, render
+
+    scenario = load_scenario(small_scene(tmp_path))
+    key = cache.cache_key(scenario, resolution_m=0.8, eye_heights_m=[1.2, 1.6], backend="render")
+    assert cache.backend_settings("render")["face_px"] == render.DEFAULT_FACE_PX
+    monkeypatch.setattr(render, "DEFAULT_FACE_PX", 128)
+    assert cache.backend_settings("render")["face_px"] == 128
+    changed = cache.cache_key(
+        scenario, resolution_m=0.8, eye_heights_m=[1.2, 1.6], backend="render"
+    )
+    assert changed != key
+    assert cache.backend_settings("ray") == {}
