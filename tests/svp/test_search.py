@@ -274,3 +274,42 @@ def test_low_acuity_needs_a_better_seen_landmark() -> None:
     ev = evaluate(poor)
     assert exhaustive(ev).state is None
     assert "visitor visibility" in ev.reason()
+
+
+def test_the_re_measurement_walks_down_the_ranking_and_counts_what_it_rejects() -> None:
+    """A verifier that refuses the five best pairs (as a body hiding the landmark would): the
+    choice is the sixth best, five are reported rejected; refusing all, none is chosen and at
+    most max_candidates are tried."""
+    from svp.search import choose
+
+    ev = evaluate(two_landmark_problem(guide_model=GuideModel(max_range_m=8.0)))
+    outcome = exhaustive(ev)
+    order = np.lexsort((np.arange(len(ev.pair_cost)), ev.pair_cost))
+    refused = set(order[:5].tolist())
+    key = {
+        (int(s), int(e)): i
+        for i, (s, e) in enumerate(zip(ev.pair_state, ev.pair_entry, strict=True))
+    }
+    seen: list[int] = []
+
+    def verify(states: np.ndarray, entries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = [key[(int(s), int(e))] for s, e in zip(states, entries, strict=True)]
+        seen.extend(idx)
+        vs = ev.problem.visitor_score.reshape(2, -1)[
+            ev.problem.entry_landmark[entries], ev.visitor_cell[states]
+        ]
+        return np.array([i not in refused for i in idx]), vs
+
+    choice = choose(ev, outcome, verify, max_candidates=256)
+    assert choice.rejected == 5
+    assert (choice.state, choice.entry) == (
+        int(ev.pair_state[order[5]]),
+        int(ev.pair_entry[order[5]]),
+    )
+    assert seen[:5] == order[:5].tolist()  # best first
+
+    def refuse_all(states: np.ndarray, entries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(len(states), dtype=bool), np.zeros(len(states))
+
+    none = choose(ev, outcome, refuse_all, max_candidates=50)
+    assert none.state is None and none.rejected == 50 and none.remeasured == 50
