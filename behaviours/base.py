@@ -27,6 +27,7 @@ from guide_agent.messages import Phase, TaskResult
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
 
 if TYPE_CHECKING:
+    from svp.routes.directions import Directions
     from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -66,6 +67,15 @@ class PlannerApi(Protocol):
         params: PlannerParams | None = None,
         base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest: ...
+
+    def directions(
+        self,
+        destination: str,
+        *,
+        start_xy: tuple[float, float],
+        pointed: str | None,
+        resolution_m: float | None = None,
+    ) -> Directions: ...
 
 
 class PeerStatus(Protocol):

@@ -10,6 +10,7 @@ from py_trees.common import Status
 from behaviours.base import TaskBehaviour, TaskContext
 from guide_agent.messages import AnswerAct, GuidanceRequest, Utterance, UtteranceAct
 from svp.models import Pose2
+from svp.routes.models import Route
 
 log = logging.getLogger(__name__)
 
@@ -26,18 +27,33 @@ class Say(TaskBehaviour):
     """Publish one Utterance of the current request; succeeds at once (speech is the dialogue's
     business). Fails only when there is no request to speak about."""
 
-    def __init__(self, name: str, *, ctx: TaskContext, act: UtteranceAct, compose: Compose) -> None:
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        act: UtteranceAct,
+        compose: Compose,
+        route_of: Callable[[TaskBehaviour], Route | None] | None = None,
+    ) -> None:
         super().__init__(name, ctx=ctx)
         self.act = act
         self.compose = compose
+        self.route_of = route_of
 
     def update(self) -> Status:
         request: GuidanceRequest | None = self.get("request")
         if request is None:
             return self.fail("nothing to say: no request")
         text, landmark, target = self.compose(self)
+        route = self.route_of(self) if self.route_of is not None else None
         utterance = Utterance(
-            request_id=request.request_id, act=self.act, text=text, landmark=landmark, target=target
+            request_id=request.request_id,
+            act=self.act,
+            text=text,
+            landmark=landmark,
+            target=target,
+            route=route,
         )
         self.ctx.bus.put(self.ctx.bus.keys.dialogue_say, utterance)
         self.feedback_message = f"{self.act}: {text}"

@@ -13,6 +13,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from svp.models import PlanRequest, PlanResult, Pose2
+from svp.routes.models import Route
 
 Id = str  # documented alias: request, visitor and goal ids are non-empty strings
 
@@ -44,13 +45,16 @@ class GuidanceRequest(Message):
 
 class Utterance(Message):
     """agent -> dialogue: what the robot says. ``target`` is where the visitor is asked to go
-    (``ask_to_follow`` only), so a simulated visitor knows where to stop."""
+    (``ask_to_follow`` only), so a simulated visitor knows where to stop. ``route`` (``route``
+    acts with directions computed from the building): the path and steps the words say, so a
+    listener or a display can follow them (INTERFACES.md)."""
 
     request_id: str = _ID
     act: UtteranceAct
     text: str = Field(max_length=2000)
     landmark: str | None = None
     target: Pose2 | None = None
+    route: Route | None = None
 
 
 class VisitorAnswer(Message):

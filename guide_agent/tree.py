@@ -23,7 +23,9 @@ says why a step was skipped.
 
 from __future__ import annotations
 
+import logging
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import py_trees
@@ -51,12 +53,16 @@ from behaviours.task import (
     Wait,
 )
 from guide_agent.messages import GuidanceRequest, HumanState
-from svp.errors import ScenarioError
+from svp.errors import ScenarioError, SvpError
 from svp.models import PlanResult, Pose2
+from svp.routes.directions import Directions
+from svp.routes.models import Route
 from svp.scenario import RouteSpec
 
 if TYPE_CHECKING:
     from guide_agent.agent import AgentConfig
+
+log = logging.getLogger(__name__)
 
 
 def _plan(b: TaskBehaviour) -> PlanResult | None:
@@ -87,10 +93,38 @@ def current_route(b: TaskBehaviour) -> RouteSpec | None:
 
 
 def needs_route(b: TaskBehaviour) -> bool:
-    """Directions are needed unless the pointed landmark is the destination itself (no text or
-    no duration)."""
+    """Directions are needed unless the scenario says the pointed landmark is the destination
+    itself (a route with a duration of 0, or a hand-written one with no text). With no text,
+    the directions are computed from the building."""
     route = current_route(b)
-    return route is not None and bool(route.text.strip()) and route.route_duration_s > 0.0
+    if route is None or route.route_duration_s == 0.0:
+        return False
+    return bool(route.text.strip()) or route.route_duration_s is None or route.route_duration_s > 0
+
+
+def route_directions(b: TaskBehaviour) -> Directions | None:
+    """Directions computed from the building, from where the visitor stands now, when the
+    scenario has no hand-written text for this route (None otherwise, or on a planner error)."""
+    route = current_route(b)
+    request: GuidanceRequest | None = b.get("request")
+    if route is None or request is None or route.text.strip():
+        return None
+    visitor: HumanState | None = b.get("visitor")
+    plan = _plan(b)
+    if visitor is not None:
+        start = (visitor.x, visitor.y)
+    elif plan is not None and plan.visitor is not None:
+        start = (plan.visitor.x, plan.visitor.y)
+    else:
+        return None
+    resolution = b.ctx.params.resolution_m if b.ctx.params is not None else None
+    try:
+        return b.ctx.planner.directions(
+            request.destination, start_xy=start, pointed=route.landmark, resolution_m=resolution
+        )
+    except SvpError as exc:
+        log.warning("no directions from (%.2f, %.2f): %s", start[0], start[1], exc)
+        return None
 
 
 def _base_pose(b: TaskBehaviour) -> Pose2:
@@ -118,7 +152,14 @@ class TreeBuilder:
 
     # --- small pieces ---------------------------------------------------------------------
 
-    def say(self, name: str, act: str, text: object) -> Say:
+    def say(
+        self,
+        name: str,
+        act: str,
+        text: object,
+        *,
+        route_of: Callable[[TaskBehaviour], Route | None] | None = None,
+    ) -> Say:
         """``text`` is a string or a function of the behaviour; the landmark and the visitor's
         target ride along where the act needs them."""
 
@@ -128,7 +169,7 @@ class TreeBuilder:
             target = _visitor_pose(b) if act == "ask_to_follow" else None
             return words, landmark, target
 
-        return Say(name, ctx=self.ctx, act=act, compose=compose)  # type: ignore[arg-type]
+        return Say(name, ctx=self.ctx, act=act, compose=compose, route_of=route_of)  # type: ignore[arg-type]
 
     def optional(self, name: str, *, skip_when: Check, step: Behaviour) -> Selector:
         return Selector(name, memory=True, children=[skip_when, step])
@@ -390,7 +431,12 @@ class TreeBuilder:
                         memory=True,
                         children=[
                             SetPhase("route", ctx=ctx),
-                            self.say("Say the route", "route", lambda b: _route_text(b)),
+                            self.say(
+                                "Say the route",
+                                "route",
+                                lambda b: _route_text(b),
+                                route_of=_route_of,
+                            ),
                         ],
                     ),
                 ),
@@ -463,7 +509,17 @@ class TreeBuilder:
 
 def _route_text(b: TaskBehaviour) -> str:
     route = current_route(b)
-    return route.text if route is not None else ""
+    if route is None:
+        return ""
+    if route.text.strip():
+        return route.text
+    directions = route_directions(b)
+    return directions.text if directions is not None else ""
+
+
+def _route_of(b: TaskBehaviour) -> Route | None:
+    directions = route_directions(b)
+    return directions.route if directions is not None else None
 
 
 def build_tree(*, ctx: TaskContext, config: AgentConfig, queue: RequestQueue) -> Parallel:

@@ -199,8 +199,19 @@ class LandmarkRequest(_Strict):
     """One landmark the directions can be based on, i.e. one route (§IV-A.2, §V-E)."""
 
     name: str = Field(min_length=1, max_length=200)
-    route_duration_s: float = Field(0.0, ge=0.0, le=3600.0, description="T_Indic.")
-    route_complexity: int = Field(0, ge=0, le=100, description="C_Indic: number of route steps.")
+    route_duration_s: float | None = Field(
+        None,
+        ge=0.0,
+        le=3600.0,
+        description="T_Indic (s). None: computed from the building, for each placement, as "
+        "the time to say the directions from where the visitor stands.",
+    )
+    route_complexity: int | None = Field(
+        None,
+        ge=0,
+        le=100,
+        description="C_Indic: number of route steps. None: counted from the computed directions.",
+    )
     route: str | None = Field(None, max_length=200, description="Name of the route, if any.")
     destination: Point2 | None = Field(
         None,

@@ -196,6 +196,62 @@ class NavGrid:
             axis=1,
         )
 
+    def walkable(self, points_xy: np.ndarray) -> np.ndarray:
+        """bool [n]: whether each point lies on a free cell (a point on the edge between cells
+        counts when any cell it touches is free: a diagonal step passes through corners)."""
+        pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+        ny, nx = self.shape
+        out = np.zeros(len(pts), dtype=bool)
+        for ex in (-1e-6, 1e-6):
+            for ey in (-1e-6, 1e-6):
+                ix = np.floor((pts[:, 0] + ex - self.origin_xy[0]) / self.resolution_m + 0.5)
+                iy = np.floor((pts[:, 1] + ey - self.origin_xy[1]) / self.resolution_m + 0.5)
+                ix, iy = ix.astype(np.int64), iy.astype(np.int64)
+                ok = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+                hit = np.zeros(len(pts), dtype=bool)
+                hit[ok] = self.free[iy[ok], ix[ok]]
+                out |= hit
+        return out
+
+    def predecessors_to(self, goal_xy: tuple[float, float]) -> np.ndarray:
+        """int [ny * nx]: for each cell, the next cell on a shortest path to the free cell
+        nearest ``goal_xy`` (-9999 where none: the goal itself, or unreachable)."""
+        gy, gx = self.nearest_free(*goal_xy)
+        _, pred = dijkstra(
+            self._graph, directed=True, indices=gy * self.shape[1] + gx, return_predecessors=True
+        )
+        return np.asarray(pred, dtype=np.int64)
+
+    def path_along(
+        self,
+        predecessors: np.ndarray,
+        start_xy: tuple[float, float],
+        goal_xy: tuple[float, float],
+    ) -> np.ndarray:
+        """[k, 2] cell centres from the free cell nearest ``start_xy`` to that nearest
+        ``goal_xy``, along ``predecessors_to(goal_xy)``; RequestError if unreachable."""
+        sy, sx = self.nearest_free(*start_xy)
+        gy, gx = self.nearest_free(*goal_xy)
+        nx = self.shape[1]
+        goal = gy * nx + gx
+        chain = [sy * nx + sx]
+        while chain[-1] != goal:
+            nxt = int(predecessors[chain[-1]])
+            if nxt < 0 or len(chain) > predecessors.size:
+                raise RequestError(
+                    f"no path on free floor from ({start_xy[0]:.2f}, {start_xy[1]:.2f}) "
+                    f"to ({goal_xy[0]:.2f}, {goal_xy[1]:.2f})"
+                )
+            chain.append(nxt)
+        iys, ixs = np.divmod(np.asarray(chain), nx)
+        return np.stack(
+            [
+                self.origin_xy[0] + ixs * self.resolution_m,
+                self.origin_xy[1] + iys * self.resolution_m,
+            ],
+            axis=1,
+        )
+
     def exit_point(
         self, x: float, y: float, *, from_xy: tuple[float, float]
     ) -> tuple[float, float]:

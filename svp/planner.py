@@ -33,6 +33,8 @@ from svp.models import (
     Pose2,
     VisitorModel,
 )
+from svp.routes.directions import Directions
+from svp.routes.service import DirectionsService
 from svp.scenario import Scenario, load_scenario
 from svp.search import (
     Choice,
@@ -80,6 +82,7 @@ class Planner:
         self._dest_distances: dict[tuple[float, float, float], np.ndarray] = {}
         self._centers = {lm.name: lm.center for lm in scenario.landmarks}
         self._remeasure = Remeasurer(scenario, min_score=MIN_SCORE)
+        self._directions: dict[float, DirectionsService] = {}
         self._lock = threading.Lock()
 
     @classmethod
@@ -108,6 +111,43 @@ class Planner:
                 )
                 self._grids[res] = grids
         return grids
+
+    def directions_service(self, resolution_m: float | None = None) -> DirectionsService:
+        """Route directions over the grid at a resolution (built on first use)."""
+        res = float(resolution_m or self.scenario.spec.grid.resolution_m)
+        grids = self.grids(res)
+        with self._lock:
+            service = self._directions.get(res)
+            if service is None:
+                service = DirectionsService(self.scenario, grids.navgrid)
+                self._directions[res] = service
+        return service
+
+    def directions(
+        self,
+        destination: str,
+        *,
+        start_xy: tuple[float, float],
+        pointed: str | None,
+        resolution_m: float | None = None,
+    ) -> Directions:
+        """Directions computed from the building, from where the visitor stands to one of the
+        scenario's destinations (the pointed route's exit if it leaves the map)."""
+        try:
+            dest = self.scenario.destination(destination)
+        except ScenarioError as exc:
+            raise RequestError(str(exc)) from None
+        service = self.directions_service(resolution_m)
+        exits = [r.exit for r in dest.routes if r.landmark == pointed and r.exit is not None]
+        x, y = exits[0] if exits else dest.position
+        nav = service.navgrid
+        d_visitor = nav.distances_from(*start_xy)
+        return service.directions(
+            destination=destination,
+            start_xy=start_xy,
+            pointed=pointed,
+            goal_xy=_exit_point(nav, x, y, d_visitor),
+        )
 
     # --- requests ----------------------------------------------------------------------
 
@@ -185,10 +225,20 @@ class Planner:
         res = float(nav.resolution_m)
         gh, vh = request.guide_model.eye_height_m, request.visitor_model.eye_height_m
         needed: dict[str, np.ndarray] = {}
-        if not (vis.covers(gh) and vis.covers(vh)):
+        generated = any(
+            lm.route_duration_s is None or lm.route_complexity is None for lm in request.landmarks
+        )
+        if generated or not (vis.covers(gh) and vis.covers(vh)):
             needed = _cells_in_play(
                 request, nav, d_guide=d_guide, d_base=d_base, d_visitor=d_visitor
             )
+        durations, complexities = self._route_inputs(
+            request,
+            nav,
+            [_exit_point(nav, x, y, d_visitor) for x, y in dest_points],
+            entry_dest,
+            needed.get("visitor"),
+        )
         guide_score = np.stack(
             [self._score(vis, nav, n, gh, needed.get("guide"), request) for n in names]
         )
@@ -210,16 +260,63 @@ class Planner:
             landmark_names=tuple(names),
             entry_landmark=np.array([names.index(lm.name) for lm in request.landmarks]),
             entry_destination=np.array(entry_dest, dtype=np.int64),
-            entry_duration_s=np.array([lm.route_duration_s for lm in request.landmarks]),
-            entry_complexity=np.array(
-                [lm.route_complexity for lm in request.landmarks], dtype=float
-            ),
+            entry_duration_s=durations,
+            entry_complexity=complexities,
             guide_start=g0,
             visitor_start=v0,
             guide_model=request.guide_model,
             visitor_model=request.visitor_model,
             params=request.params,
         )
+
+    def _route_inputs(
+        self,
+        request: PlanRequest,
+        nav: Any,
+        goals: list[tuple[float, float]],
+        entry_dest: list[int],
+        visitor_cells: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """T_Indic and C_Indic of each entry: the request's numbers where it gives them, else
+        those of the directions computed from the building, for every spot the visitor may
+        stand at ([E, ny * nx] then; [E] when every entry has its numbers)."""
+        lms = request.landmarks
+        if all(lm.route_duration_s is not None and lm.route_complexity is not None for lm in lms):
+            return (
+                np.array([float(lm.route_duration_s or 0.0) for lm in lms]),
+                np.array([float(lm.route_complexity or 0) for lm in lms]),
+            )
+        assert visitor_cells is not None
+        service = self.directions_service(float(nav.resolution_m))
+        needed = binary_dilation(visitor_cells, iterations=1) & nav.free
+        name = self._destination_named(request.destination)
+        n = nav.shape[0] * nav.shape[1]
+        dur = np.empty((len(lms), n))
+        comp = np.empty((len(lms), n))
+        for e, lm in enumerate(lms):
+            field = None
+            if lm.route_duration_s is None or lm.route_complexity is None:
+                field = service.indic_field(
+                    goal_xy=goals[entry_dest[e]], needed=needed, destination=name
+                )
+            if lm.route_duration_s is None:
+                assert field is not None
+                dur[e] = field[0].ravel()
+            else:
+                dur[e] = lm.route_duration_s
+            if lm.route_complexity is None:
+                assert field is not None
+                comp[e] = field[1].ravel()
+            else:
+                comp[e] = lm.route_complexity
+        return dur, comp
+
+    def _destination_named(self, point: Point2) -> str | None:
+        """The scenario destination at a request's destination point, if any (for words)."""
+        for d in self.scenario.spec.destinations:
+            if math.dist(d.position, point.as_tuple()) < 1e-6:
+                return d.name
+        return None
 
     def _distances_to(self, nav: Any, xy: tuple[float, float]) -> np.ndarray:
         """Path lengths to a destination's exit point: scenario data, computed once and kept."""
@@ -422,14 +519,14 @@ class Planner:
             d_visitor_m=np.zeros(E),
             d_destination_m=d_dest,
             d_return_m=np.full(E, d_base),
-            route_duration_s=p.entry_duration_s,
-            route_complexity=p.entry_complexity,
+            route_duration_s=p.route_at(np.arange(E), np.full(E, vcell))[0],
+            route_complexity=p.route_at(np.arange(E), np.full(E, vcell))[1],
             visitor_score=vs * vm.acuity,
             guide_eye=geye,
             visitor_eye=veye,
             landmark_center=centers,
         )
-        t_task = terms.t_return_s + p.entry_duration_s
+        t_task = terms.t_return_s + terms.t_indic_s
         valid = (
             (gs >= pr.v_min_guide)
             & (vs >= visitor_threshold(pr, vm))
@@ -452,8 +549,8 @@ class Planner:
             d_visitor_m=np.zeros(1),
             d_destination_m=d_dest[[e]],
             d_return_m=np.full(1, d_base),
-            route_duration_s=p.entry_duration_s[[e]],
-            route_complexity=p.entry_complexity[[e]],
+            route_duration_s=p.route_at(np.array([e]), np.array([vcell]))[0],
+            route_complexity=p.route_at(np.array([e]), np.array([vcell]))[1],
             visitor_score=vs[[e]] * vm.acuity,
             guide_eye=geye[[e]],
             visitor_eye=veye[[e]],

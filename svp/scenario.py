@@ -59,9 +59,12 @@ class LandmarkSpec(_Spec):
 
 
 class RouteSpec(_Spec):
+    """One way to give directions to a destination, based on one landmark. Duration, step
+    count and text are optional: when absent, they are computed from the building."""
+
     landmark: str
-    route_duration_s: float = Field(ge=0.0)
-    route_complexity: int = Field(0, ge=0)
+    route_duration_s: float | None = Field(None, ge=0.0)
+    route_complexity: int | None = Field(None, ge=0)
     text: str = ""
     name: str | None = None
     exit: tuple[float, float] | None = None  # where this route leaves the map, if not `position`
@@ -69,8 +72,15 @@ class RouteSpec(_Spec):
 
 class DestinationSpec(_Spec):
     name: str = Field(min_length=1)
+    title: str | None = None  # what people call it (default: name)
+    aliases: list[str] = Field(default_factory=list)  # other words a visitor may use
     position: tuple[float, float]
     routes: list[RouteSpec] = Field(min_length=1)
+
+    @property
+    def spoken(self) -> str:
+        """What the robot calls the place."""
+        return self.title or self.name.replace("_", " ")
 
 
 class VisitorPreset(_Spec):

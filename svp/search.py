@@ -63,8 +63,8 @@ class Problem:
     landmark_names: tuple[str, ...]
     entry_landmark: np.ndarray  # int[E]
     entry_destination: np.ndarray  # int[E]
-    entry_duration_s: np.ndarray  # float[E]
-    entry_complexity: np.ndarray  # float[E]
+    entry_duration_s: np.ndarray  # float[E], or [E, ny * nx]: T_Indic from each visitor cell
+    entry_complexity: np.ndarray  # float[E], or [E, ny * nx]: C_Indic likewise
     guide_start: tuple[int, int]
     visitor_start: tuple[int, int]
     guide_model: GuideModel
@@ -74,6 +74,13 @@ class Problem:
     @property
     def shape(self) -> tuple[int, int]:
         return (int(self.free.shape[0]), int(self.free.shape[1]))
+
+    def route_at(self, entry: np.ndarray, vcell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T_Indic, C_Indic) of entries with the visitor on cells (flat indices)."""
+        d, c = self.entry_duration_s, self.entry_complexity
+        if d.ndim == 2:
+            return d[entry, vcell], c[entry, vcell]
+        return d[entry], c[entry]
 
     @cached_property
     def _centres_xy(self) -> np.ndarray:
@@ -317,8 +324,8 @@ def _cost_of(
             p.entry_destination[entry], vcell
         ],
         d_return_m=p.d_base_m.ravel()[gcell],
-        route_duration_s=p.entry_duration_s[entry],
-        route_complexity=p.entry_complexity[entry],
+        route_duration_s=p.route_at(entry, vcell)[0],
+        route_complexity=p.route_at(entry, vcell)[1],
         visitor_score=np.asarray(visitor_score) * p.visitor_model.acuity,
         guide_eye=p.eyes(gcell, p.guide_model.eye_height_m),
         visitor_eye=np.column_stack(
@@ -372,7 +379,8 @@ def evaluate(problem: Problem) -> Evaluation:
         + d_b_all[gcell] / s_g
     )
     t_max = p.params.t_max_s
-    min_dur = float(np.min(p.entry_duration_s)) if len(p.entry_duration_s) else 0.0
+    finite = p.entry_duration_s[np.isfinite(p.entry_duration_s)]
+    min_dur = float(np.min(finite)) if finite.size else 0.0
     expandable = visitor_valid & (t_state + min_dur < t_max)
 
     L = len(p.landmark_names)
@@ -389,7 +397,13 @@ def evaluate(problem: Problem) -> Evaluation:
     # [E, S] stage of each (entry, state): the first failing constraint, in STAGE order
     # (assignments in reverse order, so the earliest failure is the one that stays)
     st = np.full((E, len(gcell)), STAGE_SIDE_BY_SIDE, dtype=np.int8)
-    st[(t_state[None, :] >= (t_max - p.entry_duration_s)[:, None])] = STAGE_TIME
+    dur_es = (
+        p.entry_duration_s[:, vsafe]
+        if p.entry_duration_s.ndim == 2
+        else p.entry_duration_s[:, None]
+    )
+    st[t_state[None, :] >= t_max - dur_es] = STAGE_TIME
+    del dur_es
     st[~dest_ok[p.entry_destination][:, vsafe]] = STAGE_TIME
     st[~np.repeat(elev_ok[lm_of], K, axis=1)] = STAGE_ELEVATION
     st[~(vvis[lm_of][:, vsafe] & visitor_valid[None, :])] = STAGE_VISITOR_VISIBILITY
@@ -493,8 +507,8 @@ def _fast_costs(
             p.entry_destination[e_idx], vflat
         ],
         d_return_m=p.d_base_m.ravel()[gflat],
-        route_duration_s=p.entry_duration_s[e_idx],
-        route_complexity=p.entry_complexity[e_idx],
+        route_duration_s=p.route_at(e_idx, vflat)[0],
+        route_complexity=p.route_at(e_idx, vflat)[1],
         visitor_score=p.visitor_score.reshape(L, -1).ravel()[vi] * vm.acuity,
     )
     return np.asarray(side_ok), base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)

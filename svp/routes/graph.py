@@ -1,0 +1,202 @@
+"""A route model of the building: the topological graph of its walkable space.
+
+The navigation grid's free space is thinned to its skeleton (scikit-image), whose pixels of
+degree other than two are the places where a walker decides (junctions, dead ends) and whose
+chains between them are the corridors and passages (networkx). Each place is named after the
+landmark nearest it, so directions can say "at the junction by the corridor sign". The
+graph is what route complexity is counted on: how many decisions a visitor meets from a spot
+to a destination.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from skimage.morphology import skeletonize
+
+from svp.navgrid import NavGrid
+
+log = logging.getLogger(__name__)
+
+#: A place is named after a landmark whose centre is at most this far (m).
+NAMING_RADIUS_M = 4.0
+#: Branches of the skeleton shorter than this are spurs of a room's corner, not a way to go.
+MIN_BRANCH_M = 1.2
+
+
+@dataclass(frozen=True, kw_only=True)
+class Place:
+    """A node of the route graph: a junction (3+ ways), a dead end (1) or a bend anchor."""
+
+    id: int
+    xy: tuple[float, float]
+    degree: int
+    name: str | None  # the nearest landmark's name, if one is near
+
+
+@dataclass(kw_only=True)
+class RouteGraph:
+    """Places and the passages between them, over one navigation grid."""
+
+    graph: nx.Graph  # nodes: place ids; edges: length_m, polyline [k, 2]
+    places: dict[int, Place]
+    skeleton: np.ndarray  # bool [ny, nx]
+    nearest_skeleton: np.ndarray  # int [ny, nx]: flat index of the nearest skeleton cell
+    build_s: float = 0.0
+    _node_of_cell: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def junctions(self) -> list[Place]:
+        return [p for p in self.places.values() if p.degree >= 3]
+
+    def place_near(self, xy: tuple[float, float], radius_m: float) -> Place | None:
+        """The junction (else any place) nearest ``xy`` within ``radius_m``."""
+        best, best_d = None, radius_m
+        for p in self.places.values():
+            d = math.dist(p.xy, xy)
+            if d <= best_d and (best is None or p.degree >= 3 or best.degree < 3):
+                best, best_d = p, d
+        return best
+
+    def decisions_between(self, path_xy: np.ndarray, *, radius_m: float) -> int:
+        """How many junctions a walked path passes within ``radius_m`` (each once)."""
+        seen: set[int] = set()
+        pts = np.asarray(path_xy, dtype=float)
+        for p in self.junctions:
+            if len(pts) and float(np.min(np.hypot(*(pts - np.array(p.xy)).T))) <= radius_m:
+                seen.add(p.id)
+        return len(seen)
+
+
+def build_route_graph(
+    navgrid: NavGrid, *, landmark_centres: dict[str, np.ndarray] | None = None
+) -> RouteGraph:
+    """The route graph of a navigation grid (see the module docstring)."""
+    t0 = time.perf_counter()
+    free = np.asarray(navgrid.free, dtype=bool)
+    ny, nx_ = free.shape
+    res = float(navgrid.resolution_m)
+    skel = skeletonize(free) if free.any() else np.zeros_like(free)
+    skel = _prune_spurs(skel, max_len=max(1, int(round(MIN_BRANCH_M / res))))
+    # the skeleton as a pixel graph, 8-connected
+    g = nx.Graph()
+    iy, ix = np.nonzero(skel)
+    ids = iy * nx_ + ix
+    present = set(ids.tolist())
+    for cid in ids.tolist():
+        y, x = divmod(cid, nx_)
+        for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+            yy, xx = y + dy, x + dx
+            if 0 <= yy < ny and 0 <= xx < nx_ and (yy * nx_ + xx) in present:
+                g.add_edge(cid, yy * nx_ + xx, w=res * math.hypot(dy, dx))
+        g.add_node(cid)
+
+    def xy_of(cid: int) -> tuple[float, float]:
+        y, x = divmod(cid, nx_)
+        return (navgrid.origin_xy[0] + x * res, navgrid.origin_xy[1] + y * res)
+
+    keep = {c for c in g.nodes if g.degree(c) != 2}
+    for comp in nx.connected_components(g):  # a loop with no junction: anchor it somewhere
+        if not keep & comp:
+            keep.add(min(comp))
+    topo = nx.Graph()
+    node_of = {c: i for i, c in enumerate(sorted(keep))}
+    topo.add_nodes_from(node_of.values())
+    visited: set[tuple[int, int]] = set()
+    for start in keep:
+        for nb in g.neighbors(start):
+            if (start, nb) in visited:
+                continue
+            chain = [start, nb]
+            visited.add((start, nb))
+            while chain[-1] not in keep:
+                cur, prev = chain[-1], chain[-2]
+                nxt = [n for n in g.neighbors(cur) if n != prev]
+                if not nxt:
+                    break
+                chain.append(nxt[0])
+                visited.add((cur, nxt[0]))
+            end = chain[-1]
+            visited.add((end, chain[-2]))
+            if end not in keep:
+                continue
+            length = sum(g.edges[a, b]["w"] for a, b in zip(chain, chain[1:], strict=False))
+            a, b = node_of[start], node_of[end]
+            if a == b:
+                continue
+            if not topo.has_edge(a, b) or topo.edges[a, b]["length_m"] > length:
+                topo.add_edge(a, b, length_m=length, polyline=np.array([xy_of(c) for c in chain]))
+    names = landmark_centres or {}
+    places: dict[int, Place] = {}
+    for c, i in node_of.items():
+        xy = xy_of(c)
+        near = [
+            (math.dist(xy, (float(v[0]), float(v[1]))), n)
+            for n, v in names.items()
+            if math.dist(xy, (float(v[0]), float(v[1]))) <= NAMING_RADIUS_M
+        ]
+        places[i] = Place(
+            id=i, xy=xy, degree=int(topo.degree(i)), name=min(near)[1] if near else None
+        )
+    if skel.any():
+        _, (iy_n, ix_n) = distance_transform_edt(~skel, return_indices=True)
+        nearest = (iy_n * nx_ + ix_n).astype(np.int64)
+    else:
+        nearest = np.full(free.shape, -1, dtype=np.int64)
+    out = RouteGraph(
+        graph=topo,
+        places=places,
+        skeleton=skel,
+        nearest_skeleton=nearest,
+        build_s=time.perf_counter() - t0,
+        _node_of_cell={c: i for c, i in node_of.items()},
+    )
+    log.info(
+        "route graph: %d places (%d junctions), %d passages from a %d-cell skeleton in %.3f s",
+        len(places),
+        len(out.junctions),
+        topo.number_of_edges(),
+        int(skel.sum()),
+        out.build_s,
+    )
+    return out
+
+
+def _prune_spurs(skel: np.ndarray, *, max_len: int) -> np.ndarray:
+    """Remove end branches shorter than ``max_len`` cells (a room's corners grow short spurs
+    that are not ways anyone takes), once: endpoints walked back to the first junction."""
+    skel = skel.copy()
+    ny, nx_ = skel.shape
+
+    def nbrs(y: int, x: int) -> list[tuple[int, int]]:
+        out = []
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                if (dy or dx) and 0 <= y + dy < ny and 0 <= x + dx < nx_ and skel[y + dy, x + dx]:
+                    out.append((y + dy, x + dx))
+        return out
+
+    ends = [
+        (int(y), int(x)) for y, x in zip(*np.nonzero(skel), strict=True) if len(nbrs(y, x)) == 1
+    ]
+    for y, x in ends:
+        branch = [(y, x)]
+        prev = None
+        cur = (y, x)
+        while len(branch) <= max_len:
+            nb = [n for n in nbrs(*cur) if n != prev and n not in branch]
+            if len(nb) != 1:
+                break
+            prev, cur = cur, nb[0]
+            if len(nbrs(*cur)) > 2:  # reached a junction: this was a spur
+                for by, bx in branch:
+                    skel[by, bx] = False
+                break
+            branch.append(cur)
+    return skel

@@ -1,0 +1,38 @@
+"""The route a visitor is told (INTERFACES.md, the ``route`` of a ``route`` utterance)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+StepAction = Literal["straight", "left", "right", "pass", "arrive"]
+Side = Literal["left", "right"]
+
+
+class RouteStep(BaseModel):
+    """One step of the directions, where it happens on the path (scenario frame)."""
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    action: StepAction
+    at: tuple[float, float]
+    distance_m: float | None = Field(None, description="Walk this far after the step.")
+    landmark: str | None = Field(
+        None, description="The landmark the step refers to (passed, arrived at, turned by)."
+    )
+    side: Side | None = Field(None, description="pass/arrive: which hand it is on.")
+    turn_deg: float | None = Field(None, description="left/right: how much the way turns.")
+    heading_rad: float | None = Field(
+        None, description="straight (first step): the way to set off, from +x counter-clockwise."
+    )
+    ordinal: int | None = Field(None, description="arrive: the n-th landmark on that side.")
+
+
+class Route(BaseModel):
+    """Path and steps from where the visitor stands to the destination (or exit)."""
+
+    model_config = ConfigDict(frozen=True, allow_inf_nan=False)
+
+    path: list[tuple[float, float]]
+    steps: list[RouteStep]

@@ -1,0 +1,153 @@
+"""Directions for a scenario's destinations, and T_Indic / C_Indic for every spot in play.
+
+One :class:`DirectionsService` per navigation grid: it builds the route graph once, keeps a
+shortest-path tree per destination, and caches the directions' duration and step count per
+(destination, cell), so eq. (1) can weigh, for each candidate placement, the directions the
+visitor would be given from there (the paper's T_Indic(l, X), C_Indic(l, X)).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+
+import numpy as np
+
+from svp.navgrid import NavGrid
+from svp.routes.directions import Directions, compute_directions
+from svp.routes.graph import RouteGraph, build_route_graph
+from svp.scenario import DestinationSpec, Scenario
+
+log = logging.getLogger(__name__)
+
+#: A destination's landmark is one of its routes' landmarks this close to it (m).
+DESTINATION_LANDMARK_M = 3.0
+
+
+class DirectionsService:
+    """Route directions over one scenario's navigation grid (thread-safe)."""
+
+    def __init__(self, scenario: Scenario, navgrid: NavGrid) -> None:
+        self.scenario = scenario
+        self.navgrid = navgrid
+        self.landmarks = {lm.name: lm.center for lm in scenario.landmarks}
+        self._graph: RouteGraph | None = None
+        self._trees: dict[tuple[float, float], np.ndarray] = {}
+        self._fields: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._lock = threading.Lock()
+
+    @property
+    def graph(self) -> RouteGraph:
+        with self._lock:
+            if self._graph is None:
+                self._graph = build_route_graph(self.navgrid, landmark_centres=self.landmarks)
+            return self._graph
+
+    def destination_landmark(self, dest: DestinationSpec) -> str | None:
+        """The landmark that marks the destination itself (its shop front, its door)."""
+        best, best_d = None, DESTINATION_LANDMARK_M
+        for r in dest.routes:
+            c = self.landmarks.get(r.landmark)
+            if c is not None:
+                d = math.dist((float(c[0]), float(c[1])), dest.position)
+                if d <= best_d:
+                    best, best_d = r.landmark, d
+        return best
+
+    def places(self) -> list[tuple[float, float]]:
+        """Where each destination is, as a visitor passing sees it (its landmark, else it)."""
+        out = []
+        for d in self.scenario.spec.destinations:
+            lm = self.destination_landmark(d)
+            c = self.landmarks[lm] if lm is not None else d.position
+            out.append((float(c[0]), float(c[1])))
+        return out
+
+    def _tree(self, goal_xy: tuple[float, float]) -> np.ndarray:
+        key = (round(goal_xy[0], 6), round(goal_xy[1], 6))
+        with self._lock:
+            tree = self._trees.get(key)
+        if tree is None:
+            tree = self.navgrid.predecessors_to(goal_xy)
+            with self._lock:
+                self._trees[key] = tree
+        return tree
+
+    def directions(
+        self,
+        *,
+        destination: str,
+        start_xy: tuple[float, float],
+        pointed: str | None,
+        goal_xy: tuple[float, float] | None = None,
+    ) -> Directions:
+        """Directions from ``start_xy`` to a scenario destination (or ``goal_xy``, where the
+        visitor leaves the map on the way there)."""
+        dest = self.scenario.destination(destination)
+        goal = goal_xy or dest.position
+        return compute_directions(
+            navgrid=self.navgrid,
+            graph=self.graph,
+            start_xy=start_xy,
+            goal_xy=goal,
+            landmarks=self.landmarks,
+            pointed=pointed,
+            destination=dest.spoken,
+            destination_landmark=self.destination_landmark(dest),
+            places=self.places(),
+            predecessors=self._tree(goal),
+        )
+
+    def indic_field(
+        self, *, goal_xy: tuple[float, float], needed: np.ndarray, destination: str | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(T_Indic s, C_Indic) float [ny, nx] of the directions from each ``needed`` cell to
+        ``goal_xy``; inf elsewhere. Cells already computed for this goal are reused."""
+        key = (round(goal_xy[0], 6), round(goal_xy[1], 6))
+        shape = self.navgrid.shape
+        with self._lock:
+            t_s, c, done = self._fields.get(
+                key,
+                (np.full(shape, np.inf), np.full(shape, np.inf), np.zeros(shape, dtype=bool)),
+            )
+        todo = np.argwhere(needed & ~done & self.navgrid.free)
+        if len(todo):
+            t0 = time.perf_counter()
+            t_s, c, done = t_s.copy(), c.copy(), done.copy()
+            tree = self._tree(goal_xy)
+            dest = self.scenario.destination(destination) if destination else None
+            spoken = dest.spoken if dest else "the destination"
+            dest_lm = self.destination_landmark(dest) if dest else None
+            places = self.places()
+            graph = self.graph
+            for iy, ix in todo:
+                xy = self.navgrid.center_of(int(iy), int(ix))
+                try:
+                    d = compute_directions(
+                        navgrid=self.navgrid,
+                        graph=graph,
+                        start_xy=xy,
+                        goal_xy=goal_xy,
+                        landmarks=self.landmarks,
+                        pointed=None,
+                        destination=spoken,
+                        destination_landmark=dest_lm,
+                        places=places,
+                        predecessors=tree,
+                    )
+                except Exception:  # unreachable: stays inf
+                    done[iy, ix] = True
+                    continue
+                t_s[iy, ix], c[iy, ix], done[iy, ix] = d.duration_s, d.complexity, True
+            with self._lock:
+                self._fields[key] = (t_s, c, done)
+            log.info(
+                "directions to (%.1f, %.1f) from %d spots in %.2f s (T_Indic, C_Indic)",
+                goal_xy[0],
+                goal_xy[1],
+                len(todo),
+                time.perf_counter() - t0,
+            )
+        return t_s, c
