@@ -177,6 +177,7 @@ class TaskSystem:
         self.net = net
         self.keys = keys
         self.scenario = scenario
+        self.navgrid = navgrid
         self.recorder = Recorder(net.session(), keys)
         self.world = World(
             scenario=scenario,

@@ -16,6 +16,8 @@ Plan view (z up, metres; the base desk at the origin)::
   (no guiding); its second route uses NorthSign (a fallback).
 * ``exit``: only EastSign, hidden by the partition: the visitor must be guided.
 * A closed pen at x 8..10, y 2..4: free floor inside that no path reaches.
+* ``lockers``: in the south-east part of the hall, beyond the partition; its only route is
+  based on EastSign and has no text: the robot computes its directions from the building.
 * ``library``: SouthSign, low behind a 1.35 m railing: an adult (eye 1.7 m) sees it over the
   railing from the desk, a child (eye 1.1 m) must step back to see its top over the railing.
 """
@@ -62,6 +64,13 @@ DESTINATIONS: list[dict[str, object]] = [
                 "text": "Walk to the big sign at the end of the hall: the exit is below it.",
             }
         ],
+    },
+    {
+        # no text, duration or step count: the directions are computed from the building
+        "name": "lockers",
+        "title": "the lockers",
+        "position": [6.0, -4.0],
+        "routes": [{"landmark": "east_sign"}],
     },
     {
         "name": "library",

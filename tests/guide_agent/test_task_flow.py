@@ -271,3 +271,30 @@ def test_child_and_adult_get_different_placements_in_the_lab(
         dist(seen["adult"][0], seen["child"][0]) > 0.5
         or dist(seen["adult"][1], seen["child"][1]) > 0.5
     ), seen
+
+
+def test_a_destination_with_no_text_gets_directions_from_the_building(
+    in_hall: Callable[..., TaskSystem],
+) -> None:
+    """``lockers`` has a route with no text, duration or step count: the robot computes the
+    directions from where the visitor stands, says them, and sends their path and steps on
+    the route utterance; a follower that hears only the steps gets there."""
+    from svp.routes.models import Route
+    from tests.scenarios.test_directions import follow
+
+    system = in_hall()
+    [result] = system.ask(["lockers"])
+    assert result.outcome == "succeeded", result.reason
+    [route_said] = [u for u in said(system, result.request_id) if u["act"] == "route"]
+    assert route_said["text"] and "the lockers" in route_said["text"].lower()
+    route = Route.model_validate(route_said["route"])
+    assert route.steps[0].action == "straight" and route.steps[-1].action == "arrive"
+    goal = system.scenario.destination("lockers").position
+    assert (
+        dist({"x": route.path[-1][0], "y": route.path[-1][1]}, {"x": goal[0], "y": goal[1]}) < 0.6
+    )
+    end = follow(system.navgrid, route.path[0], route)
+    assert dist({"x": end[0], "y": end[1]}, {"x": goal[0], "y": goal[1]}) <= 1.5
+    # the directions start where the visitor stood when they were given
+    _, visitor = positions_when_pointing(system)
+    assert dist({"x": route.path[0][0], "y": route.path[0][1]}, visitor) < 0.6
