@@ -48,6 +48,7 @@ TASK_KEYS = (
     "phase_detail",
     "excluded",
     "last_answer",
+    "pointing_failure",
 )
 
 

@@ -108,6 +108,7 @@ class WaitForAnswer(TaskBehaviour):
             self.feedback_message = f"answered {timed.answer.act}"
             return status
         if self.ctx.now() >= self._deadline:
+            self.bb.set("last_answer", None)  # silence: nobody said anything to this question
             if self.on_timeout == Status.FAILURE:
                 return self.fail(f"no answer within {self.timeout_s:g} s")
             self.feedback_message = f"no answer within {self.timeout_s:g} s: going on"

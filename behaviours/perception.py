@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 
 from py_trees.common import Status
 
@@ -77,7 +78,8 @@ class WaitForVisitor(TaskBehaviour):
 
 
 class VisitorFollows(TaskBehaviour):
-    """Watch the visitor walk to the placement the plan gave them (``plan.visitor``).
+    """Watch the visitor walk to the placement the plan gave them (``plan.visitor``), or to
+    ``target`` (a function of the behaviour) when given, e.g. the destination itself.
 
     Fails (retryable: re-planning from where both are may help) when the visitor is lost by
     perception, walks away (``wander_m`` farther from the target than their closest approach),
@@ -98,8 +100,10 @@ class VisitorFollows(TaskBehaviour):
         wander_m: float = 2.0,
         timeout_s: float = 60.0,
         lost_s: float = PERCEPTION_LOST_S,
+        target: Callable[[TaskBehaviour], Pose2 | None] | None = None,
     ) -> None:
         super().__init__(name, ctx=ctx)
+        self.target = target
         self.until_arrived = until_arrived
         self.tolerance_m = tolerance_m
         self.progress_m = progress_m
@@ -120,8 +124,11 @@ class VisitorFollows(TaskBehaviour):
         self._deadline = now + self.ctx.scaled(self.timeout_s)
 
     def update(self) -> Status:
-        plan = self.get("plan")
-        target: Pose2 | None = plan.visitor if plan is not None else None
+        if self.target is not None:
+            target = self.target(self)
+        else:
+            plan = self.get("plan")
+            target = plan.visitor if plan is not None else None
         visitor: HumanState | None = self.get("visitor")
         if target is None:
             return self.fail("no placement for the visitor")

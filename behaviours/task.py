@@ -229,3 +229,24 @@ class FinishTask(TaskBehaviour):
         self.ctx.report(result)
         self.feedback_message = self.outcome if reason is None else f"{self.outcome}: {reason}"
         return Status.SUCCESS
+
+
+class NoteFailure(TaskBehaviour):
+    """Keep the current failure reason as ``pointing_failure`` (what made the robot change
+    course), so a later failure can be reported with it. Always succeeds."""
+
+    def update(self) -> Status:
+        self.bb.set("pointing_failure", self.get("failure"))
+        return Status.SUCCESS
+
+
+class CombineFailure(TaskBehaviour):
+    """Report both reasons when a fallback failed after ``pointing_failure``: "why pointing
+    failed; walking there failed: why that failed". Always succeeds."""
+
+    def update(self) -> Status:
+        first: str | None = self.get("pointing_failure")
+        last: str | None = self.get("failure")
+        if first and last and last != first:
+            self.bb.set("failure", f"{first}; walking there failed: {last}")
+        return Status.SUCCESS

@@ -30,7 +30,14 @@ _ID = Field(min_length=1, max_length=128)
 # --- dialogue ------------------------------------------------------------------------------
 
 UtteranceAct = Literal[
-    "acknowledge", "ask_to_follow", "point", "check_seen", "route", "farewell", "apologize"
+    "acknowledge",
+    "ask_to_follow",
+    "point",
+    "check_seen",
+    "route",
+    "farewell",
+    "apologize",
+    "arrive",
 ]
 AnswerAct = Literal["yes", "no", "seen", "not_seen"]
 

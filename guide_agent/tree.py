@@ -44,8 +44,10 @@ from behaviours.planning import PlanPlacement
 from behaviours.task import (
     Check,
     ChooseVisibleFallback,
+    CombineFailure,
     FinishTask,
     MarkTried,
+    NoteFailure,
     RecordSeen,
     Replan,
     RequestQueue,
@@ -142,6 +144,35 @@ def _visitor_pose(b: TaskBehaviour) -> Pose2 | None:
     return plan.visitor if plan is not None else None
 
 
+def _destination_pose(b: TaskBehaviour) -> Pose2 | None:
+    """Where the request's destination is (the robot walks the visitor there)."""
+    request: GuidanceRequest | None = b.get("request")
+    if request is None:
+        return None
+    try:
+        x, y = b.ctx.scenario.destination(request.destination).position
+    except ScenarioError:
+        return None
+    return Pose2(x=x, y=y)
+
+
+def walk_distance_m(b: TaskBehaviour) -> float | None:
+    """Length of the walk from where the robot is to the destination (None: unknown)."""
+    request: GuidanceRequest | None = b.get("request")
+    nav = b.ctx.bus.nav_state
+    if request is None or nav is None:
+        return None
+    resolution = b.ctx.params.resolution_m if b.ctx.params is not None else None
+    try:
+        d = b.ctx.planner.directions(
+            request.destination, start_xy=(nav.x, nav.y), pointed=None, resolution_m=resolution
+        )
+    except SvpError:
+        return None
+    path = d.route.path
+    return sum(math.dist(path[i], path[i + 1]) for i in range(len(path) - 1))
+
+
 class TreeBuilder:
     """Builds the task tree for one agent (each behaviour gets the shared context)."""
 
@@ -159,14 +190,16 @@ class TreeBuilder:
         text: object,
         *,
         route_of: Callable[[TaskBehaviour], Route | None] | None = None,
+        target_of: Callable[[TaskBehaviour], Pose2 | None] = _visitor_pose,
     ) -> Say:
         """``text`` is a string or a function of the behaviour; the landmark and the visitor's
-        target ride along where the act needs them."""
+        target (``target_of``: the plan's placement by default) ride along where the act needs
+        them."""
 
         def compose(b: TaskBehaviour) -> tuple[str, str | None, Pose2 | None]:
             words = text(b) if callable(text) else str(text)
             landmark = b.get("landmark") if act in ("point", "check_seen", "route") else None
-            target = _visitor_pose(b) if act == "ask_to_follow" else None
+            target = target_of(b) if act == "ask_to_follow" else None
             return words, landmark, target
 
         return Say(name, ctx=self.ctx, act=act, compose=compose, route_of=route_of)  # type: ignore[arg-type]
@@ -374,6 +407,104 @@ class TreeBuilder:
             ],
         )
 
+    def point_and_explain(self) -> Sequence:
+        """The paper's task: plan, guide if needed, point until seen, give the route."""
+        ctx = self.ctx
+        return Sequence(
+            "Point and explain",
+            memory=True,
+            children=[
+                self.plan_and_guide("Plan and guide"),
+                self.point_until_seen(),
+                self.optional(
+                    "Route if needed",
+                    skip_when=Check(
+                        "Landmark is the destination?",
+                        ctx=ctx,
+                        predicate=lambda b: not needs_route(b),
+                        because="no directions beyond the pointed landmark",
+                    ),
+                    step=Sequence(
+                        "Give the route",
+                        memory=True,
+                        children=[
+                            SetPhase("route", ctx=ctx),
+                            self.say(
+                                "Say the route",
+                                "route",
+                                lambda b: _route_text(b),
+                                route_of=_route_of,
+                            ),
+                        ],
+                    ),
+                ),
+            ],
+        )
+
+    def accompany(self) -> Sequence:
+        """Guiding all the way (§IV: the continuity between pointing and accompanying): when no
+        placement works or the visitor still has not seen the landmark, walk them to the
+        destination, at most ``accompany_max_m`` of walk from where the robot is."""
+        c, ctx = self.config, self.ctx
+        return Sequence(
+            "Walk the visitor there",
+            memory=True,
+            children=[
+                Check(
+                    "Pointing gave up?",
+                    ctx=ctx,
+                    predicate=pointing_gave_up,
+                    because="no placement, or the landmark not seen after the fallbacks",
+                ),
+                NoteFailure("Why pointing failed", ctx=ctx),
+                Check(
+                    "Near enough to walk there?",
+                    ctx=ctx,
+                    predicate=lambda b: _walk_allowed(b, c.accompany_max_m),
+                    because=f"a walk of at most {c.accompany_max_m:g} m to the destination",
+                ),
+                SetPhase("guiding", ctx=ctx),
+                self.say(
+                    "Offer to walk there",
+                    "ask_to_follow",
+                    lambda b: f"Let me walk you to {_destination_words(b)}: please come with me.",
+                    target_of=_destination_pose,
+                ),
+                WaitForAnswer(
+                    "Will you come?",
+                    ctx=ctx,
+                    outcomes={"yes": Status.SUCCESS, "no": Status.FAILURE},
+                    timeout_s=c.follow_answer_timeout_s,
+                    on_timeout=Status.SUCCESS,
+                    failure_reason="the visitor declined to be walked there",
+                ),
+                Parallel(
+                    "Walk together",
+                    policy=ParallelPolicy.SuccessOnAll(synchronise=True),
+                    children=[
+                        self.move_to("Robot to the destination", _destination_pose),
+                        VisitorFollows(
+                            "Visitor reaches the destination",
+                            ctx=ctx,
+                            until_arrived=True,
+                            tolerance_m=c.arrival_tolerance_m,
+                            progress_m=c.follow_progress_m,
+                            stall_s=c.follow_stall_s,
+                            wander_m=c.wander_m,
+                            timeout_s=c.accompany_timeout_s,
+                            lost_s=c.perception_lost_s,
+                            target=_destination_pose,
+                        ),
+                    ],
+                ),
+                self.say(
+                    "Here it is",
+                    "arrive",
+                    lambda b: f"Here we are: {_destination_words(b)}.",
+                ),
+            ],
+        )
+
     def return_to_base(self) -> Behaviour:
         c, ctx = self.config, self.ctx
         return FailureIsSuccess(
@@ -416,29 +547,10 @@ class TreeBuilder:
                 WaitForVisitor(
                     "Locate visitor and robot", ctx=ctx, timeout_s=self.config.perception_lost_s
                 ),
-                self.plan_and_guide("Plan and guide"),
-                self.point_until_seen(),
-                self.optional(
-                    "Route if needed",
-                    skip_when=Check(
-                        "Landmark is the destination?",
-                        ctx=ctx,
-                        predicate=lambda b: not needs_route(b),
-                        because="no directions beyond the pointed landmark",
-                    ),
-                    step=Sequence(
-                        "Give the route",
-                        memory=True,
-                        children=[
-                            SetPhase("route", ctx=ctx),
-                            self.say(
-                                "Say the route",
-                                "route",
-                                lambda b: _route_text(b),
-                                route_of=_route_of,
-                            ),
-                        ],
-                    ),
+                Selector(
+                    "Show the way",
+                    memory=True,
+                    children=[self.point_and_explain(), self.accompany()],
                 ),
                 SetPhase("farewell", ctx=ctx),
                 self.say("Farewell", "farewell", "You're welcome, have a nice day!"),
@@ -473,6 +585,7 @@ class TreeBuilder:
             "Recover",
             memory=True,
             children=[
+                CombineFailure("Both reasons", ctx=ctx),
                 self.say(
                     "Apologize",
                     "apologize",
@@ -505,6 +618,31 @@ class TreeBuilder:
             policy=ParallelPolicy.SuccessOnAll(synchronise=False),
             children=[VisitorToBlackboard("Perception to blackboard", ctx=ctx), task],
         )
+
+
+#: Failures after which walking the visitor to the destination helps: no placement to point
+#: from, or the landmark still not seen after every fallback (PlanPlacement, WaitForAnswer,
+#: ChooseVisibleFallback write these).
+POINTING_GAVE_UP = ("no placement found", "no other landmark", "the visitor did not see")
+
+
+def pointing_gave_up(b: TaskBehaviour) -> bool:
+    """No placement was found, or the visitor said they did not see the last landmark (a
+    visitor who stops answering may have left: walking them somewhere would be walking alone).
+    """
+    failure: str | None = b.get("failure")
+    if failure is None or not failure.startswith(POINTING_GAVE_UP):
+        return False
+    if failure.startswith("no placement found"):
+        return True
+    return b.get("last_answer") in ("not_seen", "no")
+
+
+def _walk_allowed(b: TaskBehaviour, max_m: float) -> bool:
+    if max_m <= 0.0:
+        return False
+    d = walk_distance_m(b)
+    return d is not None and d <= max_m
 
 
 def _route_text(b: TaskBehaviour) -> str:

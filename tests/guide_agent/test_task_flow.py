@@ -298,3 +298,39 @@ def test_a_destination_with_no_text_gets_directions_from_the_building(
     # the directions start where the visitor stood when they were given
     _, visitor = positions_when_pointing(system)
     assert dist({"x": route.path[0][0], "y": route.path[0][1]}, visitor) < 0.6
+
+
+def test_a_visitor_who_never_sees_is_walked_to_the_destination(
+    in_hall: Callable[..., TaskSystem],
+) -> None:
+    """Not seen twice at the west sign, not seen at the north sign, no other landmark left:
+    the robot offers to walk the visitor to the cafe, both walk there (the world moves them),
+    the robot says they are there, then goes home: succeeded, not failed."""
+    system = in_hall()
+    [result] = system.ask(["cafe"], ["not_seen", "not_seen", "not_seen"])
+    assert result.outcome == "succeeded", result.reason
+    spoken = acts(system, result.request_id)
+    assert spoken.count("check_seen") == 3
+    walk = [u for u in said(system, result.request_id) if u["act"] == "ask_to_follow"][-1]
+    cafe = system.scenario.destination("cafe").position
+    assert dist(walk["target"], {"x": cafe[0], "y": cafe[1]}) < 1e-6
+    assert spoken.index("ask_to_follow") > max(i for i, a in enumerate(spoken) if a == "check_seen")
+    assert "arrive" in spoken and spoken.index("arrive") < spoken.index("farewell")
+    # when the robot says "here we are", the visitor is at the cafe, as perception saw them
+    records = list(system.recorder.records)
+    i = next(
+        k for k, r in enumerate(records) if r.key == "dialogue/say" and r.data["act"] == "arrive"
+    )
+    visitor = last_before(records, i, "perception/human/visitor")
+    assert dist(visitor, {"x": cafe[0], "y": cafe[1]}) <= 0.6
+    assert_back_at_base(system)
+
+
+def test_walking_there_is_bounded_by_the_config(in_hall: Callable[..., TaskSystem]) -> None:
+    """With accompany_max_m 0 the robot never walks anyone anywhere: the same visitor gets
+    the apology and a failed result naming why pointing failed."""
+    system = in_hall(agent=agent_config(accompany_max_m=0.0))
+    [result] = system.ask(["cafe"], ["not_seen", "not_seen", "not_seen"])
+    assert result.outcome == "failed"
+    assert result.reason is not None and "no other landmark" in result.reason
+    assert "arrive" not in acts(system, result.request_id)
