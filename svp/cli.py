@@ -76,6 +76,18 @@ def _precompute(args: argparse.Namespace) -> int:
         f"{int(nav.free.sum())} free; {len(vis.landmark_names)} landmarks; eye heights "
         f"{', '.join(f'{h:g}' for h in heights)} m) in {elapsed:.1f} s; cache: {path}"
     )
+    from svp.routes.graph import build_route_graph
+
+    # the route model is derived from the cached navigation grid in milliseconds, so it is
+    # rebuilt on load rather than stored; its time is shown here
+    graph = build_route_graph(
+        nav, landmark_centres={lm.name: lm.center for lm in scenario.landmarks}
+    )
+    print(
+        f"{scenario.name}: route graph of {len(graph.places)} places "
+        f"({len(graph.junctions)} junctions) and {graph.graph.number_of_edges()} passages "
+        f"in {graph.build_s * 1000:.1f} ms"
+    )
     return 0
 
 

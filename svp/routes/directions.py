@@ -24,6 +24,8 @@ from svp.routes.words import Wording, default_wording
 
 #: A bend of the walk smaller than this is not a turn.
 MIN_TURN_DEG = 30.0
+#: Two bends closer than this along the walk are said as one turn (m).
+MIN_LEG_M = 2.0
 #: The first leg goes "towards" the pointed landmark when their bearings differ by less.
 TOWARDS_DEG = 35.0
 #: A landmark this close beside a leg is passed (m), if the leg is at least PASS_LEG_M long.
@@ -86,10 +88,31 @@ def taut(navgrid: NavGrid, path_xy: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
+def _merge_short_legs(navgrid: NavGrid, pts: np.ndarray) -> np.ndarray:
+    """Two bends a short leg apart (under MIN_LEG_M) become one, at the leg's middle, where
+    the floor allows: a visitor hears one turn, not "turn right, 1 metre, turn right"."""
+    changed = True
+    while changed and len(pts) > 3:
+        changed = False
+        lengths = np.hypot(*np.diff(pts, axis=0).T)
+        for k in np.argsort(lengths):
+            if lengths[k] >= MIN_LEG_M:
+                break
+            if k == 0 or k + 1 >= len(pts) - 1:
+                continue  # the first and the last legs end where the visitor is and goes
+            mid = 0.5 * (pts[k] + pts[k + 1])
+            if line_of_sight(navgrid, pts[k - 1], mid) and line_of_sight(navgrid, mid, pts[k + 2]):
+                pts = np.vstack([pts[:k], mid[None], pts[k + 2 :]])
+                changed = True
+                break
+    return pts
+
+
 def legs(navgrid: NavGrid, path_xy: np.ndarray) -> np.ndarray:
-    """The walk's corners: the grid path pulled taut, then bends under MIN_TURN_DEG dropped
-    where the straight line past them stays on free floor (smallest bend first)."""
-    pts = taut(navgrid, path_xy)
+    """The walk's corners: the grid path pulled taut, bends a short leg apart merged, then
+    bends under MIN_TURN_DEG dropped where the straight line past them stays on free floor
+    (smallest bend first)."""
+    pts = _merge_short_legs(navgrid, taut(navgrid, path_xy))
     while len(pts) > 2:
         bends = [
             (abs(_turn(_bearing(pts[i - 1], pts[i]), _bearing(pts[i], pts[i + 1]))), i)
