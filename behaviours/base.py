@@ -49,6 +49,7 @@ TASK_KEYS = (
     "excluded",
     "last_answer",
     "pointing_failure",
+    "second_landmark",
 )
 
 
@@ -68,6 +69,17 @@ class PlannerApi(Protocol):
         params: PlannerParams | None = None,
         base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest: ...
+
+    def visible_together(
+        self,
+        *,
+        guide_xy: tuple[float, float],
+        visitor_xy: tuple[float, float],
+        landmarks: list[str],
+        guide_model: GuideModel | None = None,
+        visitor_model: VisitorModel | None = None,
+        params: PlannerParams | None = None,
+    ) -> list[str]: ...
 
     def directions(
         self,

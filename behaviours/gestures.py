@@ -23,7 +23,8 @@ GESTURE_MARGIN_S = 5.0
 
 
 class PointAt(TaskBehaviour):
-    """Point at the blackboard's ``landmark`` (its bounding-box centre, paper Fig. 2) and wait
+    """Point at the blackboard's ``landmark`` (or ``key``: e.g. a second landmark along the
+    way), at its bounding-box centre (paper Fig. 2), and wait
     until the gesture peer reports ``succeeded`` (after ``hold_s``). Fails on ``aborted`` or when
     nothing is reported within ``hold_s + margin_s``; pre-empted, it publishes a GestureCancel."""
 
@@ -34,8 +35,10 @@ class PointAt(TaskBehaviour):
         ctx: TaskContext,
         hold_s: float = POINT_HOLD_S,
         margin_s: float = GESTURE_MARGIN_S,
+        key: str = "landmark",
     ) -> None:
         super().__init__(name, ctx=ctx)
+        self.key = key
         self.hold_s = hold_s
         self.margin_s = margin_s
         self.gesture_id: str | None = None
@@ -44,7 +47,7 @@ class PointAt(TaskBehaviour):
 
     def initialise(self) -> None:
         self.gesture_id, self._error = None, None
-        name: str | None = self.get("landmark")
+        name: str | None = self.get(self.key)
         if name is None:
             self._error = "no landmark to point at"
             return

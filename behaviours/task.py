@@ -10,8 +10,10 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours.base import TASK_KEYS, TaskBehaviour, TaskContext
+from behaviours.planning import visitor_model_from
 from guide_agent.messages import GuidanceRequest, Outcome, TaskResult
 from svp.models import PlanResult
+from svp.routes.directions import Directions, second_landmark_candidates
 
 log = logging.getLogger(__name__)
 
@@ -249,4 +251,52 @@ class CombineFailure(TaskBehaviour):
         last: str | None = self.get("failure")
         if first and last and last != first:
             self.bb.set("failure", f"{first}; walking there failed: {last}")
+        return Status.SUCCESS
+
+
+class ChooseSecondLandmark(TaskBehaviour):
+    """Pick a second landmark to point at along the way (the paper's Fig. 2d): one near the
+    directions' first turn that the robot and the visitor both see from where they stand now,
+    bodies included. Writes ``second_landmark``; fails (nothing to add) when the directions
+    have no turn or no such landmark is in view."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        ctx: TaskContext,
+        directions_of: Callable[[TaskBehaviour], Directions | None],
+    ) -> None:
+        super().__init__(name, ctx=ctx)
+        self.directions_of = directions_of
+
+    def update(self) -> Status:
+        self.bb.set("second_landmark", None)
+        directions = self.directions_of(self)
+        nav = self.ctx.bus.nav_state
+        visitor = self.get("visitor")
+        if directions is None or nav is None or visitor is None:
+            self.feedback_message = "no computed directions, or positions unknown"
+            return Status.FAILURE
+        centres = {lm.name: lm.center for lm in self.ctx.scenario.landmarks}
+        turn, candidates = second_landmark_candidates(
+            directions, centres, pointed=self.get("seen") or self.get("landmark")
+        )
+        if turn < 0 or not candidates:
+            self.feedback_message = "no landmark near the first turn"
+            return Status.FAILURE
+        seen = self.ctx.planner.visible_together(
+            guide_xy=(nav.x, nav.y),
+            visitor_xy=(visitor.x, visitor.y),
+            landmarks=candidates,
+            guide_model=self.ctx.guide_model,
+            visitor_model=visitor_model_from(visitor),
+            params=self.ctx.params,
+        )
+        if not seen:
+            self.feedback_message = f"none of {', '.join(candidates)} is seen by both"
+            return Status.FAILURE
+        chosen = next(name for name in candidates if name in seen)  # the nearest the turn
+        self.bb.set("second_landmark", chosen)
+        self.feedback_message = f"also pointing at {chosen}"
         return Status.SUCCESS

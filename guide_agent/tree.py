@@ -43,6 +43,7 @@ from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVi
 from behaviours.planning import PlanPlacement
 from behaviours.task import (
     Check,
+    ChooseSecondLandmark,
     ChooseVisibleFallback,
     CombineFailure,
     FinishTask,
@@ -57,8 +58,9 @@ from behaviours.task import (
 from guide_agent.messages import GuidanceRequest, HumanState
 from svp.errors import ScenarioError, SvpError
 from svp.models import PlanResult, Pose2
-from svp.routes.directions import Directions
+from svp.routes.directions import Directions, anchored, second_landmark_candidates
 from svp.routes.models import Route
+from svp.routes.words import default_wording
 from svp.scenario import RouteSpec
 
 if TYPE_CHECKING:
@@ -106,7 +108,41 @@ def needs_route(b: TaskBehaviour) -> bool:
 
 def route_directions(b: TaskBehaviour) -> Directions | None:
     """Directions computed from the building, from where the visitor stands now, when the
-    scenario has no hand-written text for this route (None otherwise, or on a planner error)."""
+    scenario has no hand-written text for this route (None otherwise, or on a planner error);
+    the first turn anchored on the second landmark when the robot pointed at one."""
+    directions = _plain_directions(b)
+    second: str | None = b.get("second_landmark")
+    request: GuidanceRequest | None = b.get("request")
+    if directions is None or second is None or request is None:
+        return directions
+    centres = {lm.name: lm.center for lm in b.ctx.scenario.landmarks}
+    pointed = current_route(b)
+    turn, _ = second_landmark_candidates(
+        directions, centres, pointed=pointed.landmark if pointed else None
+    )
+    if turn < 0:
+        return directions
+    return anchored(
+        directions,
+        step=turn,
+        landmark=second,
+        pointed=pointed.landmark if pointed else None,
+        destination=b.ctx.scenario.destination(request.destination).spoken,
+        landmarks=centres,
+    )
+
+
+def _second_point_words(b: TaskBehaviour) -> str:
+    second: str | None = b.get("second_landmark")
+    directions = _plain_directions(b)
+    if second is None or directions is None:
+        return ""
+    turn = next((s for s in directions.route.steps if s.action in ("left", "right")), None)
+    return default_wording().second_point(second, turn.action if turn else "left")
+
+
+def _plain_directions(b: TaskBehaviour) -> Directions | None:
+    """The computed directions for the current route, as they are."""
     route = current_route(b)
     request: GuidanceRequest | None = b.get("request")
     if route is None or request is None or route.text.strip():
@@ -429,6 +465,7 @@ class TreeBuilder:
                         memory=True,
                         children=[
                             SetPhase("route", ctx=ctx),
+                            self.point_along_the_way(),
                             self.say(
                                 "Say the route",
                                 "route",
@@ -439,6 +476,36 @@ class TreeBuilder:
                     ),
                 ),
             ],
+        )
+
+    def point_along_the_way(self) -> Behaviour:
+        """Best effort: when the computed directions turn near a landmark both see, point at
+        it too, from the same placement, and anchor that turn on it in the words."""
+        c, ctx = self.config, self.ctx
+        return FailureIsSuccess(
+            "Second landmark (if it helps)",
+            Sequence(
+                "Point along the way",
+                memory=True,
+                children=[
+                    ChooseSecondLandmark(
+                        "Landmark near the first turn?", ctx=ctx, directions_of=_plain_directions
+                    ),
+                    Say(
+                        "Say: and that one",
+                        ctx=ctx,
+                        act="point",
+                        compose=lambda b: (_second_point_words(b), b.get("second_landmark"), None),
+                    ),
+                    PointAt(
+                        "Point at the second landmark",
+                        ctx=ctx,
+                        hold_s=c.point_hold_s,
+                        margin_s=c.gesture_margin_s,
+                        key="second_landmark",
+                    ),
+                ],
+            ),
         )
 
     def accompany(self) -> Sequence:

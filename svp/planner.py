@@ -149,6 +149,39 @@ class Planner:
             goal_xy=_exit_point(nav, x, y, d_visitor),
         )
 
+    def visible_together(
+        self,
+        *,
+        guide_xy: tuple[float, float],
+        visitor_xy: tuple[float, float],
+        landmarks: list[str],
+        guide_model: GuideModel | None = None,
+        visitor_model: VisitorModel | None = None,
+        params: PlannerParams | None = None,
+    ) -> list[str]:
+        """The landmarks both see from where they stand, each body hiding what it hides from
+        the other (re-measured with rays), best seen first."""
+        gm, vm, pr = guide_model or GuideModel(), visitor_model or VisitorModel(), params
+        pr = pr or PlannerParams()
+        if not landmarks:
+            return []
+        index = np.array([self.scenario.landmark(n).index for n in landmarks])
+        n = len(index)
+        gs, vs = self._remeasure.pair_scores(
+            guide_xy=np.tile(guide_xy, (n, 1)),
+            visitor_xy=np.tile(visitor_xy, (n, 1)),
+            landmarks=index,
+            floor_z=self.scenario.floor_z,
+            guide=gm,
+            visitor=vm,
+            head_clearance_m=pr.head_clearance_m,
+            rays=pr.verification_rays,
+        )
+        thr_v = visitor_threshold(pr, vm)
+        margin = np.minimum(gs / max(pr.v_min_guide, 1e-9), vs / max(thr_v, 1e-9))
+        seen = [(float(m), name) for m, name in zip(margin, landmarks, strict=True) if m >= 1.0]
+        return [name for _, name in sorted(seen, reverse=True)]
+
     # --- requests ----------------------------------------------------------------------
 
     def request_for(

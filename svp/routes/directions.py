@@ -281,3 +281,54 @@ def _ordinal(
     alongs.sort()
     n = sum(1 for i, a in enumerate(alongs) if i == 0 or a - alongs[i - 1] > ORDINAL_GAP_M)
     return n if n >= 1 else None
+
+
+#: A second landmark anchors the first turn when its centre is this close to it (m).
+SECOND_LANDMARK_M = 4.0
+
+
+def second_landmark_candidates(
+    directions: Directions, landmarks: dict[str, np.ndarray], *, pointed: str | None
+) -> tuple[int, list[str]]:
+    """Where a second landmark would help and which could: the index of the first turn step,
+    and the landmarks near it (nearest first), the pointed one and the arrival's excepted.
+    (-1, []) when the directions have no turn."""
+    steps = directions.route.steps
+    turn = next((i for i, s in enumerate(steps) if s.action in ("left", "right")), -1)
+    if turn < 0:
+        return -1, []
+    at = np.asarray(steps[turn].at, dtype=float)
+    arrive = steps[-1].landmark
+    near = sorted(
+        (float(np.hypot(*(np.asarray(c[:2], dtype=float) - at))), name)
+        for name, c in landmarks.items()
+        if name not in (pointed, arrive)
+    )
+    return turn, [name for d, name in near if d <= SECOND_LANDMARK_M]
+
+
+def anchored(
+    directions: Directions,
+    *,
+    step: int,
+    landmark: str,
+    pointed: str | None,
+    destination: str,
+    landmarks: dict[str, np.ndarray],
+    wording: Wording | None = None,
+) -> Directions:
+    """The same directions with turn ``step`` anchored on a second pointed landmark ("then
+    turn left at that sign"), words and speaking time redone."""
+    words = wording or default_wording()
+    steps = list(directions.route.steps)
+    steps[step] = steps[step].model_copy(update={"landmark": landmark})
+    route = Route(path=directions.route.path, steps=steps)
+    text = words.say(
+        route, destination=destination, pointed=pointed, landmarks=landmarks, second=landmark
+    )
+    return Directions(
+        route=route,
+        text=text,
+        duration_s=words.speaking_time_s(text),
+        complexity=directions.complexity,
+    )

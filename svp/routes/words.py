@@ -58,6 +58,7 @@ class Wording:
         destination: str,
         pointed: str | None,
         landmarks: dict[str, np.ndarray],
+        second: str | None = None,
     ) -> str:
         t = self.table["step"]
         if step.action == "straight":
@@ -81,11 +82,12 @@ class Wording:
         if step.action in ("left", "right"):
             deg = float(step.turn_deg or 90.0)
             how = self.table["turn"]["slight" if deg < 60 else "sharp" if deg > 135 else "normal"]
-            place = (
-                self._w("place").format(landmark=self.landmark(step.landmark))
-                if step.landmark
-                else ""
-            )
+            if step.landmark and step.landmark == second:
+                place = self._w("place").format(landmark=self._that(step.landmark))
+            elif step.landmark:
+                place = self._w("place").format(landmark=self.landmark(step.landmark))
+            else:
+                place = ""
             return str(t["turn"]).format(
                 how=how,
                 direction=self._w(step.action),
@@ -103,12 +105,22 @@ class Wording:
             side=self._w(step.side or "right"),
         )
 
+    def _that(self, name: str) -> str:
+        """The second pointed landmark is "that ..." (shown after the first)."""
+        return self._w("that") + self.landmark(name)[len(self._w("the")) :]
+
     def _this(self, name: str, pointed: str | None) -> str:
         """The pointed landmark is "this ..." (the robot's arm shows which)."""
         words = self.landmark(name)
         if name == pointed:
-            return "this " + words[len(self._w("the")) :]
+            return self._w("this") + words[len(self._w("the")) :]
         return words
+
+    def second_point(self, landmark: str, direction: str) -> str:
+        """What the robot says while pointing at the second landmark."""
+        return str(self._w("second_point")).format(
+            landmark=self._that(landmark), direction=self._w(direction)
+        )
 
     def say(
         self,
@@ -117,9 +129,12 @@ class Wording:
         destination: str,
         pointed: str | None,
         landmarks: dict[str, np.ndarray],
+        second: str | None = None,
     ) -> str:
         return " ".join(
-            self.step(s, destination=destination, pointed=pointed, landmarks=landmarks)
+            self.step(
+                s, destination=destination, pointed=pointed, landmarks=landmarks, second=second
+            )
             for s in route.steps
         )
 

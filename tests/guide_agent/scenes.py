@@ -17,7 +17,9 @@ Plan view (z up, metres; the base desk at the origin)::
 * ``exit``: only EastSign, hidden by the partition: the visitor must be guided.
 * A closed pen at x 8..10, y 2..4: free floor inside that no path reaches.
 * ``lockers``: in the south-east part of the hall, beyond the partition; its only route is
-  based on EastSign and has no text: the robot computes its directions from the building.
+  based on NorthSign (seen from the desk) and has no text: the robot computes its directions
+  from the building; they turn round the partition under PartitionSign, which the robot
+  points at too.
 * ``library``: SouthSign, low behind a 1.35 m railing: an adult (eye 1.7 m) sees it over the
   railing from the desk, a child (eye 1.1 m) must step back to see its top over the railing.
 """
@@ -70,7 +72,7 @@ DESTINATIONS: list[dict[str, object]] = [
         "name": "lockers",
         "title": "the lockers",
         "position": [6.0, -4.0],
-        "routes": [{"landmark": "east_sign"}],
+        "routes": [{"landmark": "north_sign"}],
     },
     {
         "name": "library",
@@ -121,6 +123,8 @@ def make_hall(tmp_path: Path, *, resolution_m: float = 0.4) -> Path:
         sign("NorthSign", center=(0.5, y1 - 0.03, 1.8), size=(2.0, 0.05, 1.0)),
         sign("EastSign", center=(x1 - 0.03, -3.0, 1.8), size=(0.05, 3.0, 1.5)),
         sign("SouthSign", center=(0.0, y0 + 0.03, 1.7), size=(3.0, 0.05, 1.2)),
+        # a flag sign over the way round the partition's north end, above head height
+        sign("PartitionSign", center=(2.0, 0.9, 2.2), size=(0.9, 0.05, 0.5)),
     ]
     root = make_scene(
         tmp_path,
@@ -130,6 +134,7 @@ def make_hall(tmp_path: Path, *, resolution_m: float = 0.4) -> Path:
             "north_sign": ["NorthSign"],
             "east_sign": ["EastSign"],
             "south_sign": ["SouthSign"],
+            "partition_sign": ["PartitionSign"],
         },
         name="hall",
         resolution_m=resolution_m,

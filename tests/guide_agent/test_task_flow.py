@@ -334,3 +334,24 @@ def test_walking_there_is_bounded_by_the_config(in_hall: Callable[..., TaskSyste
     assert result.outcome == "failed"
     assert result.reason is not None and "no other landmark" in result.reason
     assert "arrive" not in acts(system, result.request_id)
+
+
+def test_a_second_landmark_along_the_way_is_pointed_at_and_named(
+    in_hall: Callable[..., TaskSystem],
+) -> None:
+    """The robot may not leave its desk (range 0.5 m): from there the computed directions to
+    the lockers turn round the partition, under the partition sign both see. The robot points
+    at the north sign, then at the partition sign (a second point act and gesture), and the
+    words anchor a turn on "that partition sign" (paper Fig. 2d)."""
+    from svp.models import GuideModel
+
+    system = in_hall(agent=agent_config(guide_model=GuideModel(max_range_m=0.5)))
+    [result] = system.ask(["lockers"])
+    assert result.outcome == "succeeded", result.reason
+    points = [u for u in said(system, result.request_id) if u["act"] == "point"]
+    assert [u["landmark"] for u in points] == ["north_sign", "partition_sign"]
+    gestures = [g["landmark"] for g in system.recorder.on("gesture/point")]
+    assert gestures[-1] == "partition_sign" and "north_sign" in gestures
+    [route] = [u for u in said(system, result.request_id) if u["act"] == "route"]
+    assert "at that partition sign" in route["text"]
+    assert any(s["landmark"] == "partition_sign" for s in route["route"]["steps"])
