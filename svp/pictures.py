@@ -10,8 +10,10 @@
 * ``plan.png``: the top-down plan: floor plan cut from the mesh at 1 m, blocked cells, both
   start positions, both placements with headings, the pointing triangle with its three 3-D
   angles (a1 at the landmark, a2 at the visitor, a3 at the guide; a2 against the side-by-side
-  window when it is on), the guiding paths, the visitor's remaining path, the landmarks
-  labelled, a legend and a scale in metres.
+  window when it is on), the guiding paths, the route directions the visitor is given (the
+  legs of :mod:`svp.routes` from the planned placement to the destination or the pointed
+  route's exit, each step numbered where it happens, the numbered steps' words under the
+  map), the landmarks labelled, a legend and a scale in metres.
 * ``slice_<landmark>_<height>.png``: one landmark's visibility grid at one eye height over the
   floor plan, transparent where the landmark is not visible, with a colour bar.
 
@@ -27,10 +29,11 @@ import logging
 import math
 import re
 import sys
+import textwrap
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import trimesh
@@ -38,9 +41,10 @@ from matplotlib import colors as mcolors
 from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection
+from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Arc, Circle, FancyArrowPatch, Polygon, Rectangle
+from matplotlib.transforms import Bbox
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from pydantic import ValidationError
 
@@ -58,7 +62,11 @@ from svp.render import (
     import_pyrender,
     render_scene,
 )
-from svp.scenario import Scenario, load_scenario
+from svp.routes.directions import Directions
+from svp.routes.models import RouteStep
+from svp.routes.service import DirectionsService
+from svp.routes.words import default_wording
+from svp.scenario import DestinationSpec, Scenario, load_scenario
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +85,8 @@ GUIDE_COLOUR = "#1f5fbf"
 VISITOR_COLOUR = "#1a9641"
 POINTED_COLOUR = "#d7191c"
 LANDMARK_COLOUR = "#e08a00"
+#: The route directions the visitor is given: its legs and numbered steps.
+ROUTE_COLOUR = "#7b3294"
 OUTLINE_COLOUR = "#ffe600"
 BLOCKED_COLOUR = "#c8c8c8"
 #: trimesh's colour for a mesh nobody coloured: such nodes get a colour by role instead.
@@ -191,6 +201,10 @@ class Label:
     y: float
     colour: str
     bold: bool = False
+    #: drawn in a circle of its colour (a route step's number)
+    boxed: bool = False
+    #: the text artist's gid, so the picture's parts can be found again
+    gid: str | None = None
 
 
 #: Where a label may go around its point: (dx, dy) in points, horizontal and vertical anchor.
@@ -210,10 +224,11 @@ def place_labels(fig: Figure, ax: Axes, labels: Sequence[Label]) -> None:
     """Put each label at the first spot around its point that overlaps no label placed before.
 
     Needs the figure laid out (drawn once) so text extents are final; a label that finds no
-    free spot near its point goes farther, with a leader line.
+    free spot near its point goes farther, with a leader line. The axes' markers (scatter
+    points: the agents, the destination, the route's steps) are avoided too.
     """
     renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
-    placed: list[Any] = []
+    placed: list[Any] = _marker_boxes(fig, ax)
     x0, x1 = sorted(ax.get_xlim())
     y0, y1 = sorted(ax.get_ylim())
     for label in labels:
@@ -221,27 +236,45 @@ def place_labels(fig: Figure, ax: Axes, labels: Sequence[Label]) -> None:
             continue
         best: Any = None
         best_overlap = math.inf
+        # a number in a circle stands off further, so the circle leaves its point visible
+        spread = 2.0 if label.boxed else 1.0
         for scale in (1.0, 3.0):
             for dx, dy, ha, va in _LABEL_SPOTS:
                 text = ax.annotate(
                     label.text,
                     xy=(label.x, label.y),
-                    xytext=(dx * scale, dy * scale),
+                    xytext=(dx * scale * spread, dy * scale * spread),
                     textcoords="offset points",
                     ha=ha,
                     va=va,
                     fontsize=8.5 if not label.bold else 9.5,
                     color=label.colour,
                     fontweight="bold" if label.bold else "normal",
-                    path_effects=_halo(),
+                    path_effects=None if label.boxed else _halo(),
+                    bbox=(
+                        {
+                            "boxstyle": "circle,pad=0.2",
+                            "facecolor": "white",
+                            "edgecolor": label.colour,
+                            "lw": 1.2,
+                        }
+                        if label.boxed
+                        else None
+                    ),
                     zorder=11,
+                    gid=label.gid,
                     arrowprops=(
                         {"arrowstyle": "-", "color": label.colour, "lw": 0.7}
                         if scale > 1.0
                         else None
                     ),
                 )
-                box = text.get_window_extent(renderer).padded(1.5)
+                box = text.get_window_extent(renderer)
+                patch = text.get_bbox_patch()
+                if patch is not None:  # the circle is part of what must not overlap
+                    text.update_bbox_position_size(renderer)
+                    box = Bbox.union([box, patch.get_window_extent(renderer)])
+                box = box.padded(1.5)
                 overlap = sum(_area(box, other) for other in placed)
                 if overlap < best_overlap:
                     if best is not None:
@@ -255,6 +288,25 @@ def place_labels(fig: Figure, ax: Axes, labels: Sequence[Label]) -> None:
                 break
         assert best is not None
         placed.append(best[1])
+
+
+def _marker_boxes(fig: Figure, ax: Axes) -> list[Bbox]:
+    """Display boxes of the axes' scatter markers in view, for labels to stay off them."""
+    boxes = []
+    view = ax.bbox
+    for coll in ax.collections:
+        if not isinstance(coll, PathCollection):
+            continue
+        offsets = np.asarray(coll.get_offsets(), dtype=float).reshape(-1, 2)
+        if not len(offsets):
+            continue
+        pts = coll.get_offset_transform().transform(offsets)
+        sizes = np.broadcast_to(np.asarray(coll.get_sizes(), dtype=float), (len(pts),))
+        radii = np.sqrt(sizes) / 2.0 * fig.dpi / 72.0
+        for (x, y), r in zip(pts, radii, strict=True):
+            if view.x0 <= x <= view.x1 and view.y0 <= y <= view.y1:
+                boxes.append(Bbox.from_extents(x - r, y - r, x + r, y + r))
+    return boxes
 
 
 def _area(a: Any, b: Any) -> float:
@@ -347,6 +399,174 @@ def _safe_path(
         log.warning("no path drawn: %s", exc)
         return None
     return np.vstack([start, path, goal])
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanRoute:
+    """The route directions the visitor is given at the planned placement (:mod:`svp.routes`):
+    from there to the destination, or to where the pointed route leaves the map."""
+
+    #: the scenario destination the request is for
+    destination: DestinationSpec
+    #: the landmark the robot points at (the directions' first step refers to it)
+    pointed: str | None
+    #: where the visitor heads for: the destination or the route's exit, as planned
+    goal_xy: tuple[float, float]
+    directions: Directions
+    #: the words of each step, in the order of ``directions.route.steps``
+    words: tuple[str, ...]
+
+    @property
+    def path(self) -> list[tuple[float, float]]:
+        return self.directions.route.path
+
+    @property
+    def steps(self) -> list[RouteStep]:
+        return self.directions.route.steps
+
+    def caption(self) -> list[str]:
+        """The numbered steps' words, one line each ("1. Walk towards ...")."""
+        return [f"{i}. {w}" for i, w in enumerate(self.words, start=1)]
+
+
+def _same_point(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return math.dist(a, b) < 1e-6
+
+
+def scenario_destination(
+    scenario: Scenario, request: PlanRequest, result: PlanResult
+) -> tuple[DestinationSpec, tuple[float, float]] | None:
+    """The scenario destination a request is for, and the point the plan heads for.
+
+    The point is the chosen landmark's ``destination`` (its route's exit) or the request's
+    destination; the scenario destination is the one at the request's destination point,
+    else one with a route leaving the map at that point (None when none matches: a request
+    made by hand for a point of its own).
+    """
+    chosen = _chosen_route(request, result)
+    target = request.destination.as_tuple()
+    goal = chosen.destination.as_tuple() if chosen is not None and chosen.destination else target
+    dests = scenario.spec.destinations
+    for d in dests:
+        if _same_point(d.position, target):
+            return d, goal
+    for d in dests:
+        if _same_point(d.position, goal) or any(
+            r.exit is not None and _same_point(r.exit, goal) for r in d.routes
+        ):
+            return d, goal
+    return None
+
+
+def plan_route(
+    scenario: Scenario,
+    navgrid: NavGrid | None,
+    request: PlanRequest,
+    result: PlanResult,
+    *,
+    service: DirectionsService | None = None,
+) -> PlanRoute | None:
+    """The directions the visitor is given from the planned placement, computed from the
+    building; None (logged at INFO) when the plan has no placement, the request's destination
+    is none of the scenario's, or no directions can be computed. Never raises for those."""
+    if result.status != "ok" or result.visitor is None:
+        return None
+    if navgrid is None:
+        log.info("no route drawn: no navigation grid")
+        return None
+    found = scenario_destination(scenario, request, result)
+    if found is None:
+        x, y = request.destination.as_tuple()
+        log.info(
+            "no route drawn: the request's destination (%.2f, %.2f) is none of the "
+            "destinations of scenario %r",
+            x,
+            y,
+            scenario.name,
+        )
+        return None
+    dest, point = found
+    start = result.visitor.as_tuple()
+    pointed = result.landmark
+    try:
+        svc = service if service is not None else DirectionsService(scenario, navgrid)
+        goal = navgrid.exit_point(point[0], point[1], from_xy=start)
+        directions = svc.directions(
+            destination=dest.name, start_xy=start, pointed=pointed, goal_xy=goal
+        )
+        wording = default_wording()
+        words = tuple(
+            wording.step(s, destination=dest.spoken, pointed=pointed, landmarks=svc.landmarks)
+            for s in directions.route.steps
+        )
+    except (SvpError, ValueError) as exc:  # RequestError is both
+        log.info("no route drawn to %s: %s", dest.name, _one_line(exc))
+        return None
+    return PlanRoute(
+        destination=dest, pointed=pointed, goal_xy=goal, directions=directions, words=words
+    )
+
+
+#: gid of the route's line and of its steps' numbers on the plan.
+ROUTE_GID = "route"
+ROUTE_STEP_GID = "route-step"
+
+
+def draw_route(
+    ax: Axes, route: PlanRoute, *, destination_xy: tuple[float, float] | None = None
+) -> list[Label]:
+    """The route's legs (its ``path``, as given), a dot at each step and the steps' numbers
+    as labels to place (1 where the visitor sets off, then each turn, pass and the arrival,
+    each at its step's ``at``). A dotted last bit joins the route's end to
+    ``destination_xy`` when the route stops short of it (where the visitor leaves the map)."""
+    path = np.asarray(route.path, dtype=float).reshape(-1, 2)
+    ax.plot(
+        path[:, 0],
+        path[:, 1],
+        color=ROUTE_COLOUR,
+        lw=2.2,
+        solid_capstyle="round",
+        path_effects=[patheffects.Stroke(linewidth=4.4, foreground="white"), patheffects.Normal()],
+        zorder=5,
+        gid=ROUTE_GID,
+        label="directions computed from the building (steps numbered)",
+    )
+    if (
+        destination_xy is not None
+        and len(path)
+        and not _same_point((float(path[-1, 0]), float(path[-1, 1])), destination_xy)
+    ):
+        ax.plot(
+            [path[-1, 0], destination_xy[0]],
+            [path[-1, 1], destination_xy[1]],
+            color=ROUTE_COLOUR,
+            lw=1.2,
+            ls=":",
+            zorder=5,
+        )
+    at = np.array([s.at for s in route.steps], dtype=float).reshape(-1, 2)
+    ax.scatter(
+        at[:, 0],
+        at[:, 1],
+        s=22,
+        marker="o",
+        facecolor="white",
+        edgecolor=ROUTE_COLOUR,
+        lw=1.4,
+        zorder=7,
+    )
+    return [
+        Label(
+            text=str(i),
+            x=float(s.at[0]),
+            y=float(s.at[1]),
+            colour=ROUTE_COLOUR,
+            bold=True,
+            boxed=True,
+            gid=ROUTE_STEP_GID,
+        )
+        for i, s in enumerate(route.steps, start=1)
+    ]
 
 
 def _heading_arrow(ax: Axes, x: float, y: float, yaw: float, colour: str, length_m: float) -> None:
@@ -487,14 +707,20 @@ def draw_plan(
     result: PlanResult,
     arrow_m: float | None = None,
     angles_at: Collection[str] = _CORNERS,
+    route: PlanRoute | None | Literal["auto"] = "auto",
 ) -> list[Label]:
     """Everything of the plan on one map axes; returns the labels to place last (landmarks,
-    the pointing triangle's angles at the corners named in ``angles_at``)."""
+    the pointing triangle's angles at the corners named in ``angles_at``, the route's step
+    numbers).
+
+    ``route``: the directions the visitor is given (:func:`plan_route`), drawn instead of the
+    plain way to the destination; "auto" computes them on ``navgrid``, None draws none.
+    """
     g0, v0 = request.guide.as_tuple(), request.visitor.as_tuple()
     dest = request.destination.as_tuple()
-    route = _chosen_route(request, result)
-    if route is not None and route.destination is not None:
-        dest = route.destination.as_tuple()
+    chosen = _chosen_route(request, result)
+    if chosen is not None and chosen.destination is not None:
+        dest = chosen.destination.as_tuple()
     span = _setup_map_axes(ax, scenario, navgrid, include=(g0, v0, dest))
     draw_floor_plan(ax, scenario, navgrid)
     pointed = result.landmark
@@ -507,7 +733,9 @@ def draw_plan(
         gp, vp = result.guide.as_tuple(), result.visitor.as_tuple()
         guide_path = _safe_path(navgrid, g0, gp)
         visitor_path = _safe_path(navgrid, v0, vp)
-        remaining = _safe_path(navgrid, vp, dest)
+        if route == "auto":
+            route = plan_route(scenario, navgrid, request, result)
+        remaining = _safe_path(navgrid, vp, dest) if route is None else None
         back = _safe_path(navgrid, gp, g0)
         if back is not None:
             ax.plot(
@@ -528,6 +756,7 @@ def draw_plan(
                 zorder=5,
                 label="visitor's way to the destination",
             )
+        route_labels = [] if route is None else draw_route(ax, route, destination_xy=dest)
         if guide_path is not None:
             ax.plot(*guide_path.T, color=GUIDE_COLOUR, lw=2.5, zorder=6, label="guide's path")
         if visitor_path is not None:
@@ -538,6 +767,8 @@ def draw_plan(
                 zorder=6,
                 label="visitor's path (guided)" if result.guiding else "visitor's path",
             )
+        first = 1 if labels and labels[0].text == pointed else 0
+        labels[first:first] = route_labels  # after the pointed landmark (and its angles)
         if pointed is not None:
             c = scenario.landmark(pointed).center
             tri = np.array([gp, vp, (c[0], c[1])])
@@ -568,7 +799,6 @@ def draw_plan(
                 angle_labels = draw_triangle_angles(
                     ax, [(float(c[0]), float(c[1])), vp, gp], angles, at=angles_at
                 )
-                first = 1 if labels and labels[0].text == pointed else 0
                 labels[first:first] = angle_labels  # right after the pointed landmark
         ax.scatter(
             *gp,
@@ -646,14 +876,19 @@ def write_plan_picture(
     request: PlanRequest,
     result: PlanResult,
 ) -> Path:
-    """Fig. 5: the plan over the whole map, and a close-up on the agents when the map is big."""
+    """Fig. 5: the plan over the whole map, and a close-up on the agents when the map is big;
+    the route directions the visitor is given drawn on both, their numbered steps' words
+    under the maps."""
     box = close_up_box(scenario, request, result)
+    route = plan_route(scenario, navgrid, request, result)
     xmin, ymin, xmax, ymax = scenario.bounds_xy
     aspect = max(ymax - ymin, 1.0) / max(xmax - xmin, 1.0)
     map_w_in = 8.5
     height_in = float(np.clip(map_w_in * aspect + 2.2, 5.0, 12.0))
     width_in = map_w_in + (height_in - 1.5 if box is not None else 0.0) + 0.6
-    fig = Figure(figsize=(width_in, height_in), dpi=110, layout="constrained")
+    caption = [] if route is None else _route_caption(route, width_in)
+    fig_h_in = height_in + ROUTE_CAPTION_LINE_IN * len(caption)  # the maps keep their size
+    fig = Figure(figsize=(width_in, fig_h_in), dpi=110, layout="constrained")
     if box is None:
         axes = [fig.add_subplot(1, 1, 1)]
     else:
@@ -668,6 +903,7 @@ def write_plan_picture(
         request=request,
         result=result,
         angles_at=_CORNERS if box is None else _corners_outside(scenario, result, box),
+        route=route,
     )
     _add_scale_bar(axes[0], span)
     panels.append((axes[0], labels))
@@ -681,6 +917,7 @@ def write_plan_picture(
             request=request,
             result=result,
             arrow_m=side / 10.0,
+            route=route,
         )
         close.set_xlim(box[0], box[2])
         close.set_ylim(box[1], box[3])
@@ -699,7 +936,20 @@ def write_plan_picture(
         )
         panels.append((close, labels))
     handles, names = axes[0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="outside lower center", ncols=4, fontsize=9, frameon=False)
+    # the numbered steps' words head the legend (laid out with it, under the maps)
+    legend = fig.legend(
+        handles,
+        names,
+        loc="outside lower center",
+        ncols=4,
+        fontsize=9,
+        frameon=False,
+        title="\n".join(caption) + "\n" if caption else None,  # a blank line before the keys
+        title_fontsize=ROUTE_CAPTION_PT,
+        alignment="left",
+    )
+    if caption:
+        legend.get_title().set_gid(ROUTE_CAPTION_GID)
     fig.suptitle(
         _plan_title(request, result, pointing_triangle_angles(scenario, request, result)),
         fontsize=11,
@@ -707,6 +957,34 @@ def write_plan_picture(
     _finish_with_labels(fig, panels)
     fig.savefig(path, bbox_inches="tight")
     return path
+
+
+#: The route's words under the plan: font size (points), height of a line (inches), and the
+#: gid of their text.
+ROUTE_CAPTION_PT = 9.0
+ROUTE_CAPTION_LINE_IN = 0.17
+ROUTE_CAPTION_GID = "route-caption"
+
+
+def _route_caption(route: PlanRoute, width_in: float) -> list[str]:
+    """The caption's lines: a heading, then each numbered step, wrapped to the figure."""
+    chars = max(40, int(width_in * 72.0 / (ROUTE_CAPTION_PT * 0.55)) - 4)
+    d = route.directions
+    dest = route.destination
+    named = dest.name.replace("_", " ").lower() in dest.spoken.lower()
+    where = dest.spoken if named else f"{dest.spoken} ({dest.name})"
+    towards = f", pointing at {route.pointed}" if route.pointed else ""
+    after = f"{d.complexity} step{'' if d.complexity == 1 else 's'} after setting off"
+    heading = (
+        f"Directions computed from the building, to {where}{towards} "
+        f"(about {d.duration_s:.0f} s to say; {after}):"
+    )
+    lines = textwrap.wrap(heading, chars) or [heading]
+    for i, text in enumerate(route.words, start=1):
+        lines += textwrap.wrap(
+            text, chars, initial_indent=f"{i:>2}. ", subsequent_indent="    "
+        ) or [f"{i:>2}."]
+    return lines
 
 
 def _finish_with_labels(fig: Figure, panels: Sequence[tuple[Axes, Sequence[Label]]]) -> None:
@@ -760,8 +1038,6 @@ def _plan_title(
 
 
 def _wrap(text: str, width: int) -> str:
-    import textwrap
-
     return "\n".join(textwrap.wrap(text, width)) or text
 
 

@@ -195,13 +195,14 @@ def compute_directions(
     end = corners[-1]
     h_last = headings[-1]
     ordinal = None
+    side: Side | None
     if destination_landmark is not None and destination_landmark in landmarks:
         target = np.asarray(landmarks[destination_landmark][:2], dtype=float)
         side = _side(h_last, end, target)
-    else:
+    else:  # nothing marks the place (an exit of the map): the walk ends there, ahead
         target = np.asarray(goal_xy, dtype=float)
-        side = _side(h_last, corners[-2], target)
-    if places:
+        side = None
+    if places and side is not None:
         real = [
             i
             for i in range(1, len(headings))

@@ -98,6 +98,10 @@ class Wording:
             return str(t["pass"]).format(
                 landmark=self.landmark(step.landmark), side=self._w(step.side or "right")
             )
+        if step.side is None:
+            return str(t["arrive_ahead"]).format(
+                destination=destination[:1].upper() + destination[1:]
+            )
         ordinal = self.table["ordinal"].get(str(step.ordinal), "") if step.ordinal else ""
         return str(t["arrive"]).format(
             destination=destination[:1].upper() + destination[1:],

@@ -68,8 +68,11 @@ def test_precompute_says_where_the_cache_is(
     code, out, _ = run(["precompute", str(scene), "--cache-dir", str(cache)], capsys)
     assert code == 0
     assert "test_scene: grids at 0.4 m" in out
-    cache_file = Path(out.strip().rsplit("cache: ", 1)[1])
+    grids_line, graph_line = out.strip().splitlines()[-2:]
+    cache_file = Path(grids_line.rsplit("cache: ", 1)[1])
     assert cache_file.is_file() and cache_file.parent == cache
+    # the route model is built and timed too
+    assert graph_line.startswith("test_scene: route graph of ") and graph_line.endswith(" ms")
 
 
 def test_plan_from_a_request_file(

@@ -8,6 +8,7 @@ import math
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -42,6 +43,21 @@ REQUEST = {
 }
 
 
+#: A destination in the right-hand room, directions computed from the building.
+SHOP = {
+    "name": "shop",
+    "title": "the shop",
+    "position": [9.0, 6.5],
+    "routes": [{"landmark": "sign_a"}],
+}
+#: A destination off the map: the visitor leaves it at the route's exit.
+GARDEN = {
+    "name": "garden",
+    "position": [14.0, 2.0],
+    "routes": [{"landmark": "sign_a", "exit": [9.5, 2.0]}],
+}
+
+
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """(scenario folder, grid cache folder): two rooms joined by a door, a pillar, two signs."""
@@ -58,6 +74,7 @@ def scene(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
         landmarks={"sign_a": ["SignA"], "sign_b": ["SignB"]},
         resolution_m=0.5,
         eye_heights_m=(1.1, 1.5, 1.9),
+        destinations=[SHOP, GARDEN],
     )
     return root, tmp / "cache"
 
@@ -463,3 +480,215 @@ def test_a_node_of_several_landmarks_takes_the_first_one_s_colour(tmp_path: Path
     assert colours["Door2"] == palette[0]  # door_2 and doors: door_2 comes first
     assert colours["Door1"] == palette[1]  # doors and door_1: doors comes first
     assert colours["Wall"] == pictures.WALL_RGBA and colours["Floor"] == pictures.FLOOR_RGBA
+
+
+# --- the route directions the visitor is given ----------------------------------------------
+
+#: A placement in the left-hand room, pointing at sign_a through the door.
+PLACED_GUIDE, PLACED_VISITOR = (3.6, 3.0), (3.8, 3.7)
+
+
+def _routed(planner: Planner, name: str, /, **changes: object) -> tuple[PlanRequest, PlanResult]:
+    """The scenario's request for a destination (``changes``: fields replaced), with a
+    placement made by hand."""
+    request = planner.request_for(name, guide_xy=(1.0, 1.0), visitor_xy=(1.5, 1.6))
+    if changes:
+        request = request.model_copy(update=changes)
+    result = PlanResult(
+        status="ok",
+        guide=Pose2(x=PLACED_GUIDE[0], y=PLACED_GUIDE[1], yaw=0.0),
+        visitor=Pose2(x=PLACED_VISITOR[0], y=PLACED_VISITOR[1], yaw=0.0),
+        landmark="sign_a",
+        cost=1.0,
+    )
+    return request, result
+
+
+def _by_gid(fig: Figure, gid: str) -> list[Any]:
+    return list(fig.findobj(lambda a: a.get_gid() == gid))
+
+
+def _drawn_plan(
+    scenario: Scenario, navgrid: Any, request: PlanRequest, result: PlanResult
+) -> tuple[Figure, Any, list[pictures.Label]]:
+    fig = Figure(figsize=(9, 7), dpi=100)
+    ax = fig.add_subplot(1, 1, 1)
+    labels = pictures.draw_plan(
+        ax, scenario=scenario, navgrid=navgrid, request=request, result=result
+    )
+    pictures._finish_with_labels(fig, [(ax, labels)])
+    return fig, ax, labels
+
+
+def test_plan_draws_the_route_with_its_steps_numbered_where_they_happen(
+    scene: tuple[Path, Path],
+) -> None:
+    scenario = load_scenario(scene[0])
+    planner = Planner(scenario, cache_dir=scene[1])
+    navgrid = planner.grids().navgrid
+    request, result = _routed(planner, "shop")
+    # what the visitor is told from the placement: the planner's own directions
+    told = planner.directions("shop", start_xy=PLACED_VISITOR, pointed="sign_a")
+    steps = told.route.steps
+    assert steps[0].action == "straight" and steps[-1].action == "arrive"
+    assert any(s.action in ("left", "right") for s in steps)  # through the door: a turn
+
+    fig, ax, _ = _drawn_plan(scenario, navgrid, request, result)
+    (line,) = _by_gid(fig, pictures.ROUTE_GID)
+    assert np.array_equal(line.get_xydata(), np.asarray(told.route.path))
+    assert line.get_xydata()[0] == pytest.approx(PLACED_VISITOR)  # from the placement
+    # to the shop (the grid cell it stands in)
+    assert math.dist(line.get_xydata()[-1], SHOP["position"]) <= navgrid.resolution_m  # type: ignore[arg-type]
+    numbers = _by_gid(fig, pictures.ROUTE_STEP_GID)
+    assert [t.get_text() for t in numbers] == [str(i) for i in range(1, len(steps) + 1)]
+    for text, step in zip(numbers, steps, strict=True):
+        assert text.xy == pytest.approx(step.at)  # each number points at its step
+        assert text.xycoords == "data"
+    # drawn instead of the plain way to the destination; every label readable
+    names = ax.get_legend_handles_labels()[1]
+    assert "directions computed from the building (steps numbered)" in names
+    assert "visitor's way to the destination" not in names
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    boxes = []
+    for t in ax.texts:
+        box = t.get_window_extent(renderer)
+        if t.get_bbox_patch() is not None:
+            box = t.get_bbox_patch().get_window_extent(renderer)
+        boxes.append(box)
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert pictures._area(a, b) == 0.0
+
+
+def test_plan_png_lists_the_numbered_steps_words(
+    scene: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario = load_scenario(scene[0])
+    planner = Planner(scenario, cache_dir=scene[1])
+    navgrid = planner.grids().navgrid
+    request, result = _routed(planner, "shop")
+    told = planner.directions("shop", start_xy=PLACED_VISITOR, pointed="sign_a")
+    route = pictures.plan_route(scenario, navgrid, request, result)
+    assert route is not None and route.destination.name == "shop"
+    assert " ".join(route.words) == told.text  # the words are what the visitor hears
+    assert route.caption()[0].startswith("1. Walk") and route.caption()[-1].startswith(
+        f"{len(route.words)}. The shop is"
+    )
+
+    saved: list[Figure] = []
+    savefig = Figure.savefig
+
+    def spy(self: Figure, *args: Any, **kwargs: Any) -> None:
+        saved.append(self)
+        savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    path = pictures.write_plan_picture(
+        tmp_path / "plan.png", scenario=scenario, navgrid=navgrid, request=request, result=result
+    )
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (fig,) = saved
+    (caption,) = _by_gid(fig, pictures.ROUTE_CAPTION_GID)
+    flat = " ".join(caption.get_text().split())
+    for i, words in enumerate(route.words, start=1):
+        assert f"{i}. {words}" in flat
+    # the caption fits the picture: nothing of it is cut off
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    box = caption.get_window_extent(renderer)
+    assert 0 <= box.x0 and box.x1 <= fig.bbox.x1 and 0 <= box.y0 and box.y1 <= fig.bbox.y1
+    # the picture shows the route in its colour
+    img = mimage.imread(path)
+    assert _pixels_like(img, pictures.ROUTE_COLOUR).sum() > 300
+
+
+def test_a_route_leaving_the_map_ends_at_its_exit(scene: tuple[Path, Path]) -> None:
+    scenario = load_scenario(scene[0])
+    planner = Planner(scenario, cache_dir=scene[1])
+    navgrid = planner.grids().navgrid
+    exit_xy = tuple(GARDEN["routes"][0]["exit"])  # type: ignore[index]
+    request, result = _routed(planner, "garden")
+    told = planner.directions("garden", start_xy=PLACED_VISITOR, pointed="sign_a")
+    route = pictures.plan_route(scenario, navgrid, request, result)
+    assert route is not None and route.destination.name == "garden"
+    assert route.goal_xy == exit_xy
+    assert math.dist(route.path[-1], exit_xy) <= navgrid.resolution_m  # its cell
+    assert route.path == told.route.path and route.steps == told.route.steps
+    # a request for a point of its own, whose landmark leaves at the garden's exit
+    moved, _ = _routed(planner, "garden", destination=Point2(x=30.0, y=30.0))
+    found = pictures.scenario_destination(scenario, moved, result)
+    assert found is not None and found[0].name == "garden" and found[1] == exit_xy
+    fig, _, _ = _drawn_plan(scenario, navgrid, request, result)
+    (line,) = _by_gid(fig, pictures.ROUTE_GID)
+    assert np.array_equal(line.get_xydata(), np.asarray(told.route.path))
+
+
+def _plan_figure(
+    scenario: Scenario,
+    navgrid: Any,
+    request: PlanRequest,
+    result: PlanResult,
+    path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> Figure:
+    saved: list[Figure] = []
+    savefig = Figure.savefig
+
+    def spy(self: Figure, *args: Any, **kwargs: Any) -> None:
+        saved.append(self)
+        savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    pictures.write_plan_picture(
+        path, scenario=scenario, navgrid=navgrid, request=request, result=result
+    )
+    assert path.stat().st_size > 10_000
+    (fig,) = saved
+    return fig
+
+
+def test_a_destination_of_its_own_gets_a_plan_without_route(
+    scene: tuple[Path, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    scenario = load_scenario(scene[0])
+    navgrid = Planner(scenario, cache_dir=scene[1]).grids().navgrid
+    request, result = _placed(PLACED_GUIDE, PLACED_VISITOR)  # destination (9, 1): no shop's
+    with caplog.at_level(logging.INFO, logger="svp.pictures"):
+        fig = _plan_figure(scenario, navgrid, request, result, tmp_path / "plan.png", monkeypatch)
+    said = [r for r in caplog.records if r.name == "svp.pictures"]
+    assert len(said) == 1 and said[0].levelno == logging.INFO
+    assert "no route drawn" in said[0].getMessage() and "(9.00, 1.00)" in said[0].getMessage()
+    assert not _by_gid(fig, pictures.ROUTE_GID) and not _by_gid(fig, pictures.ROUTE_STEP_GID)
+    assert not _by_gid(fig, pictures.ROUTE_CAPTION_GID)
+    # the plain way to the destination is still drawn
+    assert "visitor's way to the destination" in fig.axes[0].get_legend_handles_labels()[1]
+
+
+def test_directions_that_cannot_be_computed_leave_the_plan_without_route(
+    scene: tuple[Path, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    scenario = load_scenario(scene[0])
+    planner = Planner(scenario, cache_dir=scene[1])
+    navgrid = planner.grids().navgrid
+    request, result = _routed(planner, "shop")
+
+    def fail(*args: object, **kwargs: object) -> None:
+        raise RequestError("no path on free floor from here")
+
+    monkeypatch.setattr(pictures.DirectionsService, "directions", fail)
+    with caplog.at_level(logging.INFO, logger="svp.pictures"):
+        fig = _plan_figure(scenario, navgrid, request, result, tmp_path / "plan.png", monkeypatch)
+    said = [r.getMessage() for r in caplog.records if r.name == "svp.pictures"]
+    assert said == ["no route drawn to shop: no path on free floor from here"]
+    assert not _by_gid(fig, pictures.ROUTE_GID) and not _by_gid(fig, pictures.ROUTE_STEP_GID)
+    # a plan without placement has no route either, and says nothing about it
+    caplog.clear()
+    _, none = _no_solution(scenario)
+    with caplog.at_level(logging.INFO, logger="svp.pictures"):
+        assert pictures.plan_route(scenario, navgrid, request, none) is None
+    assert not [r for r in caplog.records if r.name == "svp.pictures"]
