@@ -5,9 +5,12 @@ Threads: one tick thread owns the tree and every subscription (polled, never blo
 ticks every ``tick_period_s``, and at once when a request or an answer arrives. One worker
 plans for the tree, another for the queryable, so a slow query never delays the task.
 
-Request policy: a GuidanceRequest for an unknown destination is ``rejected`` at once; otherwise
-it waits in a FIFO queue of ``queue_size`` requests beside the one in service, and one more is
-``rejected`` as busy. Every request gets exactly one TaskResult: served ones from the tree,
+Request policy: a GuidanceRequest's destination is a scenario destination name, or words that
+match one (its title, an alias, a typo: guide_agent/places.py), served as that destination; one
+that matches none (or several) is ``rejected`` at once, the reason naming the closest
+destinations ("unknown destination 'xyz'; did you mean: ...?"); otherwise it waits in a FIFO
+queue of ``queue_size`` requests beside the one in service, and one more is ``rejected`` as
+busy. Every request gets exactly one TaskResult: served ones from the tree,
 rejected ones at intake, and whatever is left when the agent stops gets ``failed``/``rejected``
 with the reason "the agent stopped".
 
@@ -44,9 +47,10 @@ from behaviours.zenoh_io import Bus
 from guide_agent.health import PeerWatch
 from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys
 from guide_agent.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
+from guide_agent.places import PlaceMatcher
 from guide_agent.transport import DEFAULT_LISTEN, one_line
 from guide_agent.tree import build_tree, render
-from svp.errors import ScenarioError, SvpError
+from svp.errors import SvpError
 from svp.models import GuideModel, PlannerParams, PlanRequest
 from svp.scenario import Scenario
 
@@ -63,7 +67,8 @@ class AgentConfig(BaseModel):
 
     Request policy (docs/RELIABILITY.md): requests are served one at a time in arrival order;
     at most ``queue_size`` wait beside the one in service and any more are answered
-    ``rejected`` with a reason starting "busy"; an unknown destination is ``rejected`` at once.
+    ``rejected`` with a reason starting "busy"; a destination that is no destination name
+    and matches none by its words is ``rejected`` at once, with the closest ones.
     Each request gets exactly one TaskResult, also when the agent stops (then ``failed`` for
     the one in service, ``rejected`` for those waiting, reason "the agent stopped").
     A planner call that overruns ``plan_timeout_s`` fails its task and is abandoned to its
@@ -102,6 +107,16 @@ class AgentConfig(BaseModel):
         0.6, ge=0.0, description="(F) the robot takes a new place only beyond this."
     )
     base_tolerance_m: float = Field(0.3, ge=0.0, description="Robot this close is at base.")
+    accompany_max_m: float = Field(
+        60.0,
+        ge=0.0,
+        description="When pointing cannot work (no placement, or the landmark still not seen "
+        "after the fallbacks), the robot walks the visitor to the destination if the walk from "
+        "where it is is at most this long; 0 never.",
+    )
+    accompany_timeout_s: float = Field(
+        180.0, gt=0.0, description="The visitor reaches the destination walking with the robot."
+    )
     plan_timeout_s: float = Field(10.0, gt=0.0, description="Planner compute time, wall s.")
     watched_peers: tuple[str, ...] = Field(
         (SIM, DIALOGUE),
@@ -134,6 +149,7 @@ class GuideAgent:
         self.config = config or AgentConfig()
         self.bus = Bus(session=session, keys=keys)
         self.queue = RequestQueue(self.config.queue_size)
+        self.places = PlaceMatcher.from_scenario(scenario)  # what visitors call destinations
         self._plan_executor = PlanWorkers(name="agent-plan")
         self._wake = threading.Event()  # a request, an answer or a peer change: tick now
         self.peers = PeerWatch(session=session, keys=keys, on_change=self._wake.set)
@@ -294,14 +310,10 @@ class GuideAgent:
     def _intake(self) -> None:
         assert self.bus.requests is not None
         for request in self.bus.requests.drain():
-            try:
-                self.scenario.destination(request.destination)
-            except ScenarioError:
-                known = ", ".join(d.name for d in self.scenario.spec.destinations)
-                self._reject(
-                    request, f"unknown destination {request.destination!r} (known: {known})"
-                )
+            resolved = self._resolve_destination(request)
+            if resolved is None:
                 continue
+            request = resolved
             # an idle robot takes the first request out of the queue at this very tick
             idle_slot = 1 if self._current_request() is None else 0
             if len(self.queue) >= self.queue.capacity + idle_slot:
@@ -310,11 +322,35 @@ class GuideAgent:
             self.queue.push(request)
             log.info("queued %s (%d waiting)", request.request_id, len(self.queue))
 
+    def _resolve_destination(self, request: GuidanceRequest) -> GuidanceRequest | None:
+        """The request with its destination as a scenario destination name: a name as it is,
+        other words matched to the title and aliases (guide_agent/places.py). None when they
+        match no destination well enough, or several: then it is rejected, with the closest."""
+        match = self.places.match(request.destination)
+        if match.destination is None:
+            self._reject(request, match.reason())
+            return None
+        if match.destination == request.destination:
+            return request
+        best = match.best
+        log.info(
+            "request %s: %r taken as destination %s (%s, matched %r, score %.0f)",
+            request.request_id,
+            request.destination,
+            match.destination,
+            best.spoken if best else "",
+            best.word if best else "",
+            best.score if best else 0.0,
+        )
+        return request.model_copy(update={"destination": match.destination})
+
     def _apologize(self, request: GuidanceRequest, reason: str) -> None:
         self.bus.put(
             self.keys.dialogue_say,
             Utterance(
-                request_id=request.request_id, act="apologize", text=f"Sorry: {reason}."[:2000]
+                request_id=request.request_id,
+                act="apologize",
+                text=f"Sorry: {reason}{'' if reason.endswith(('.', '?', '!')) else '.'}"[:2000],
             ),
         )
 

@@ -3,6 +3,13 @@
 Scripted (a list of destinations asked in turn, a list of answers) for tests and the demo, or
 interactive from the keyboard. Requests go out one at a time: the next one only after the
 previous one's TaskResult, as a queue of visitors at a desk would.
+
+When it knows the scenario (``guide-agent dialogue SCENARIO``), what the visitor types is
+resolved to a destination name before it is sent (title, aliases, typos:
+guide_agent/places.py): "books" asks for the bookshop. Words that match no destination well
+enough (or several) are not sent: the dialogue says "did you mean ...?" with the closest
+destinations, and the interactive one asks again. Without a scenario the words go as typed and
+the agent resolves them (or rejects them, naming the closest destinations).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import zenoh
 
 from guide_agent.keys import AGENT, DIALOGUE, Keys
 from guide_agent.messages import AnswerAct, GuidanceRequest, TaskResult, Utterance, VisitorAnswer
+from guide_agent.places import PlaceMatch, PlaceMatcher
 from guide_agent.transport import decode, undeclare_all
 
 log = logging.getLogger(__name__)
@@ -82,6 +90,22 @@ def wait_for_token(
     return False
 
 
+def resolve_place(
+    matcher: PlaceMatcher | None, text: str
+) -> tuple[str | None, str | None, PlaceMatch | None]:
+    """(destination to ask for, line to show, the match): the words as typed without a
+    matcher; with one, the destination name they match (and a line saying so unless it is
+    that name), or None and a "did you mean ...?" line."""
+    if matcher is None:
+        return text, None, None
+    match = matcher.match(text)
+    if match.destination is None:
+        return None, f"dialogue: {match.reason()}", match
+    if match.exact or match.best is None:
+        return match.destination, None, match
+    return match.destination, f"dialogue: {text!r} is {match.best.label}", match
+
+
 def check_answers(answers: list[str]) -> None:
     """ValueError (one line) naming the first answer that is not seen, not_seen, yes or no."""
     bad = [a for a in answers if a not in (*_SEEN_ANSWERS, *_FOLLOW_ANSWERS)]
@@ -107,10 +131,14 @@ class ScriptedDialogue:
         pause_s: float = 0.2,
         agent_wait_s: float = 10.0,
         on_line: Callable[[str], None] | None = None,
+        matcher: PlaceMatcher | None = None,
     ) -> None:
         """``pause_s``: wall time between one result and the next request (the next visitor
         steps up); ``agent_wait_s``: how long to wait for the agent's subscribers;
-        ``on_line``: called with a readable line for every utterance and result."""
+        ``on_line``: called with a readable line for every utterance and result;
+        ``matcher``: the scenario's places, to resolve each of ``requests`` before it is sent
+        (one that matches none is not sent: a "did you mean" line, and it is in
+        ``unmatched``)."""
         check_answers(answers)
         self.session = session
         self.keys = keys
@@ -119,6 +147,9 @@ class ScriptedDialogue:
         self.pause_s = pause_s
         self.agent_wait_s = agent_wait_s
         self.on_line = on_line
+        self.matcher = matcher
+        #: requests not sent: the words matched no destination (see ``matcher``)
+        self.unmatched: list[PlaceMatch] = []
         self._answers: list[AnswerAct] = list(answers)  # type: ignore[arg-type]
         self.transcript: list[Utterance] = []
         self.results: list[TaskResult] = []
@@ -210,9 +241,18 @@ class ScriptedDialogue:
                     self.error = f"no agent listening on {k.dialogue_request}"
                     log.warning("%s after %.1f s", self.error, self.agent_wait_s)
                 return
-            for i, destination in enumerate(self.requests):
+            for words in self.requests:
                 if self._stop.is_set():
                     return
+                destination, line, match = resolve_place(self.matcher, words)
+                if line is not None:
+                    self._emit(line)
+                if destination is None:
+                    assert match is not None
+                    with self._lock:
+                        self.unmatched.append(match)
+                    continue
+                i = len(self.sent)
                 if i > 0 and self.pause_s > 0.0:
                     self._stop.wait(self.pause_s)
                 request = GuidanceRequest(
@@ -281,6 +321,8 @@ class ScriptedDialogue:
 
 # --- interactive -----------------------------------------------------------------------------
 
+_PROMPT = "where to? (a destination, or quit)"
+
 _KEYBOARD_ANSWERS: dict[str, AnswerAct] = {
     "y": "yes",
     "yes": "yes",
@@ -295,9 +337,16 @@ _KEYBOARD_ANSWERS: dict[str, AnswerAct] = {
 
 
 def run_interactive(
-    *, session: zenoh.Session, keys: Keys, visitor_id: str, agent_wait_s: float = 10.0
+    *,
+    session: zenoh.Session,
+    keys: Keys,
+    visitor_id: str,
+    agent_wait_s: float = 10.0,
+    matcher: PlaceMatcher | None = None,
 ) -> int:
-    """Type a destination to ask the way; answer the robot's questions with y/n."""
+    """Type a destination to ask the way; answer the robot's questions with y/n. With a
+    ``matcher`` the words are resolved first; words matching no destination are not sent: the
+    closest destinations are offered ("did you mean ...?") and the visitor asked again."""
     pending: dict[str, Utterance] = {}
     lock = threading.Lock()
     out_lock = threading.Lock()  # callbacks run on several Zenoh threads
@@ -324,7 +373,7 @@ def run_interactive(
         if r is not None:
             with lock:
                 pending.clear()
-            emit(format_result(r), "where to? (a destination name, or quit)")
+            emit(format_result(r), _PROMPT)
 
     handles: list[Any] = [
         session.declare_subscriber(keys.dialogue_say, on_say),
@@ -339,7 +388,7 @@ def run_interactive(
         and wait_for_match(pub_request, timeout_s=agent_wait_s, stop=never)
     ):
         print(f"dialogue: no agent on {keys.prefix} yet; asking anyway", file=sys.stderr)
-    emit("where to? (a destination name, or quit)")
+    emit(_PROMPT)
     n = 0
     try:
         for raw in sys.stdin:
@@ -361,11 +410,17 @@ def run_interactive(
                     continue
                 pub_answer.put(VisitorAnswer(request_id=question.request_id, act=act).to_bytes())
                 continue
+            destination, note, _ = resolve_place(matcher, line)
+            if note is not None:
+                emit(note)
+            if destination is None:
+                emit(_PROMPT)
+                continue
             n += 1
             request = GuidanceRequest(
                 request_id=f"{visitor_id}-{n}-{uuid.uuid4().hex[:8]}",
                 visitor_id=visitor_id,
-                destination=line,
+                destination=destination,
             )
             pub_request.put(request.to_bytes())
     finally:
@@ -384,11 +439,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from guide_agent.sim import LEAF_LISTEN
 
     parser.add_argument(
+        "scenario",
+        nargs="?",
+        default=None,
+        metavar="SCENARIO",
+        help="scenario name or folder: what the visitor types is matched to its destinations "
+        "(titles, aliases, typos) before it is sent; without it, sent as typed",
+    )
+    parser.add_argument(
         "--destination",
         action="append",
         default=[],
-        metavar="NAME",
-        help="a destination to ask for (repeatable: asked in turn)",
+        metavar="TEXT",
+        help="a destination to ask for, in the visitor's words (repeatable: asked in turn)",
     )
     parser.add_argument(
         "--answer",
@@ -411,6 +474,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser, default_listen=LEAF_LISTEN)
 
 
+def _matcher(scenario: str | None) -> PlaceMatcher | None:
+    """The places of ``scenario`` (None: none given); a bad scenario is a one-line ValueError."""
+    if scenario is None:
+        return None
+    from svp.errors import SvpError
+    from svp.scenario import load_scenario
+
+    try:
+        return PlaceMatcher.from_scenario(load_scenario(scenario))
+    except SvpError as exc:
+        raise ValueError(str(exc).splitlines()[0]) from None
+
+
 def _raise_keyboard_interrupt(_signum: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -425,6 +501,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.timeout_s > 0.0:
         raise ValueError("--timeout-s must be > 0")
     check_answers(args.answer)
+    matcher = _matcher(args.scenario)
     keys = Keys(args.robot)
     session = open_session(connect_options(args))
     try:
@@ -432,7 +509,9 @@ def run(args: argparse.Namespace) -> int:
             # SIGTERM ends the keyboard loop as Ctrl-C does, so the session still gets closed
             previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
             try:
-                return run_interactive(session=session, keys=keys, visitor_id=args.visitor_id)
+                return run_interactive(
+                    session=session, keys=keys, visitor_id=args.visitor_id, matcher=matcher
+                )
             finally:
                 signal.signal(signal.SIGTERM, previous)
         dialogue = ScriptedDialogue(
@@ -442,6 +521,7 @@ def run(args: argparse.Namespace) -> int:
             answers=args.answer,
             visitor_id=args.visitor_id,
             on_line=lambda line: print(line, flush=True),
+            matcher=matcher,
         )
         with StopSignal() as stopped:
             dialogue.start()
@@ -453,7 +533,9 @@ def run(args: argparse.Namespace) -> int:
         results = dialogue.results
         if dialogue.error:
             print(f"dialogue: {dialogue.error}", file=sys.stderr)
-        elif len(results) < len(args.destination) and not stopped.is_set():
+        elif len(results) + len(dialogue.unmatched) < len(args.destination) and not (
+            stopped.is_set()
+        ):
             print(
                 f"dialogue: {len(results)} of {len(args.destination)} results after "
                 f"{args.timeout_s:g} s",

@@ -65,6 +65,18 @@ ROOMS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
     "office_4": ((26.0, 31.8), (28.5, 29.4)),
 }
 BASE_XY = (6.0, 6.0)
+#: what people call each destination: its title and other words a visitor may use for it
+PLACE_WORDS: dict[str, tuple[str, list[str]]] = {
+    "office_1": ("Office 1", ["office one"]),
+    "office_2": ("Office 2", ["office two"]),
+    "office_3": ("Office 3", ["office three"]),
+    "office_4": ("Office 4", ["office four"]),
+    "meeting_room": ("Meeting room", ["conference room", "meeting"]),
+    "restroom": ("Restroom", ["toilets", "WC", "bathroom", "lavatory"]),
+    "bedroom": ("Bedroom", ["bed"]),
+    "apartment": ("Apartment", ["experimental apartment", "flat", "smart home"]),
+    "large_hall": ("Robotics hall", ["large hall", "hall", "experimental hall"]),
+}
 
 
 def build_geometry() -> SceneBuilder:
@@ -444,7 +456,14 @@ def destinations() -> list[dict[str, object]]:
             ],
         }
     )
-    return out
+    return [_with_words(d) for d in out]
+
+
+def _with_words(dest: dict[str, object]) -> dict[str, object]:
+    """The destination with its title and aliases (PLACE_WORDS) after its name."""
+    title, aliases = PLACE_WORDS[str(dest["name"])]
+    rest = {k: v for k, v in dest.items() if k != "name"}
+    return {"name": dest["name"], "title": title, "aliases": aliases, **rest}
 
 
 def scenario_doc() -> dict[str, object]:

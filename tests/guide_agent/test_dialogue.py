@@ -15,7 +15,9 @@ import zenoh
 from guide_agent.dialogue import ScriptedDialogue, format_utterance
 from guide_agent.keys import AGENT, Keys
 from guide_agent.messages import GuidanceRequest, Pose2, TaskResult, Utterance, VisitorAnswer
+from guide_agent.places import PlaceMatcher
 from guide_agent.transport import decode
+from svp.scenario import DestinationSpec
 from tests.guide_agent.conftest import ZenohNet
 
 
@@ -173,6 +175,55 @@ def test_unknown_scripted_answer_is_refused() -> None:
         )
 
 
+def _places() -> PlaceMatcher:
+    def dest(name: str, title: str, aliases: list[str]) -> DestinationSpec:
+        return DestinationSpec.model_validate(
+            {
+                "name": name,
+                "title": title,
+                "aliases": aliases,
+                "position": [0.0, 0.0],
+                "routes": [{"landmark": "sign"}],
+            }
+        )
+
+    return PlaceMatcher(
+        [
+            dest("l1", "Bakery", ["bread"]),
+            dest("l2", "Bookshop", ["books"]),
+            dest("lifts", "Elevators", ["lift"]),
+        ]
+    )
+
+
+def test_with_the_scenario_words_go_out_as_destination_names(
+    zenoh_net: ZenohNet, keys: Keys, robot_factory: list[ScriptedRobot]
+) -> None:
+    robot = ScriptedRobot(zenoh_net.hub, keys, questions=0)
+    robot_factory.append(robot)
+    lines: list[str] = []
+    dialogue = ScriptedDialogue(
+        session=zenoh_net.session(),
+        keys=keys,
+        requests=["books", "zzz", "lift", "l1"],
+        answers=[],
+        on_line=lines.append,
+        matcher=_places(),
+    )
+    dialogue.start()
+    results = dialogue.wait(20.0)
+    dialogue.stop()
+    assert [r.destination for r in robot.requests] == ["l2", "lifts", "l1"]
+    assert [r.outcome for r in results] == ["succeeded"] * 3
+    assert [m.query for m in dialogue.unmatched] == ["zzz"]
+    assert "dialogue: 'books' is Bookshop (l2)" in lines
+    assert "dialogue: 'lift' is Elevators (lifts)" in lines
+    assert not any("'l1' is" in line for line in lines)  # a name needs no saying
+    [hint] = [line for line in lines if "did you mean" in line]
+    assert hint.startswith("dialogue: unknown destination 'zzz'; did you mean: ")
+    assert all(label in hint for label in ("Bakery (l1)", "Bookshop (l2)", "Elevators (lifts)"))
+
+
 def test_utterances_read_as_one_line() -> None:
     u = Utterance(request_id="r", act="point", text="Look\nthere", landmark="sign")
     assert format_utterance(u) == "robot [point] (sign): Look there"
@@ -230,6 +281,27 @@ def test_command_exits_1_when_a_task_fails(
     )
     assert proc.returncode == 1, proc.stderr
     assert [x for x in proc.stdout.splitlines() if x.startswith("result ")][0].endswith(": failed")
+
+
+def test_command_with_a_scenario_resolves_the_visitors_words(
+    zenoh_net: ZenohNet, keys: Keys, robot_factory: list[ScriptedRobot]
+) -> None:
+    robot = ScriptedRobot(zenoh_net.hub, keys, questions=0)
+    robot_factory.append(robot)
+    argv = ["mall", "--robot", keys.robot, "--connect", zenoh_net.endpoint, "--timeout-s", "20"]
+    proc = _cli(*argv, "--destination", "books", "--destination", "bokshop")
+    assert proc.returncode == 0, proc.stderr
+    assert [r.destination for r in robot.requests] == ["l2", "l2"]
+    out = proc.stdout.splitlines()
+    assert "dialogue: 'books' is Bookshop (l2)" in out
+    assert "dialogue: 'bokshop' is Bookshop (l2)" in out
+    # words matching nothing are not sent: "did you mean", and the command exits 1
+    proc = _cli(*argv, "--destination", "zzz")
+    assert proc.returncode == 1, proc.stderr
+    assert len(robot.requests) == 2
+    [hint] = [line for line in proc.stdout.splitlines() if "did you mean" in line]
+    assert hint.startswith("dialogue: unknown destination 'zzz'; did you mean: ")
+    assert "results after" not in proc.stderr
 
 
 def test_interactive_mode_reads_the_keyboard(
@@ -294,12 +366,78 @@ def test_interactive_mode_reads_the_keyboard(
     assert "robot [acknowledge]: Sure, library." in seen
 
 
+def test_interactive_mode_with_a_scenario_asks_again_when_the_words_match_nothing(
+    zenoh_net: ZenohNet, keys: Keys, robot_factory: list[ScriptedRobot]
+) -> None:
+    robot = ScriptedRobot(zenoh_net.hub, keys, questions=0)
+    robot_factory.append(robot)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "guide_agent",
+            "dialogue",
+            "mall",
+            "--interactive",
+            "--robot",
+            keys.robot,
+            "--connect",
+            zenoh_net.endpoint,
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert p.stdin is not None and p.stdout is not None
+    lines: queue.SimpleQueue[str] = queue.SimpleQueue()
+    stdout = p.stdout
+
+    def read_all() -> None:
+        for x in stdout:
+            lines.put(x.strip())
+
+    threading.Thread(target=read_all, daemon=True).start()
+
+    def next_line() -> str:
+        return lines.get(timeout=20.0)
+
+    def type_(text: str) -> None:
+        assert p.stdin is not None
+        p.stdin.write(text + "\n")
+        p.stdin.flush()
+
+    try:
+        assert next_line().startswith("where to?")
+        type_("zzz")
+        hint = next_line()
+        assert hint.startswith("dialogue: unknown destination 'zzz'; did you mean: "), hint
+        assert next_line().startswith("where to?")  # asked again; nothing was sent
+        type_("books")
+        assert next_line() == "dialogue: 'books' is Bookshop (l2)"
+        while next_line() != "follow? [y/n]":
+            pass
+        type_("n")
+        while not (line := next_line()).startswith("result "):
+            pass
+        assert line.endswith(": succeeded")
+        type_("quit")
+        assert p.wait(timeout=20) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert [r.destination for r in robot.requests] == ["l2"]
+    assert [a for _, a in robot.answers] == ["no"]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         ([], "--destination"),
         (["--destination", "cafe", "--answer", "maybe"], "unknown answer 'maybe'"),
         (["--destination", "cafe", "--timeout-s", "0"], "--timeout-s"),
+        (["no_such_place", "--destination", "cafe"], "unknown scenario 'no_such_place'"),
     ],
 )
 def test_bad_command_line_exits_2_with_one_line(argv: list[str], message: str) -> None:
