@@ -46,6 +46,7 @@ from guide_agent.messages import (
     Utterance,
     VisitorAnswer,
 )
+from guide_agent.places import PlaceMatcher
 from guide_agent.sim import (
     LEAF_LISTEN,
     FollowPolicy,
@@ -306,13 +307,15 @@ class Demo:
             loc = ".".join(str(p) for p in first["loc"])
             raise ValueError(f"--{loc.replace('_', '-')}: {first['msg']}") from None
         eye, speed = visitor_model(scenario, world)
-        known = [d.name for d in scenario.spec.destinations]
+        # what a visitor would type: names, titles and aliases, typos too ("books")
+        places = PlaceMatcher.from_scenario(scenario)
+        resolved = []
         for d in a.destination:
-            if d not in known:
-                raise ValueError(
-                    f"unknown destination {d!r} in scenario {scenario.name!r} "
-                    f"(known: {', '.join(known)})"
-                )
+            found = places.match(d)
+            if found.destination is None:
+                raise ValueError(f"scenario {scenario.name!r}: {found.reason()}")
+            resolved.append(found.destination)
+        a.destination = resolved
         self.say(f"scenario {scenario.name}: grids (built once, then cached)...")
         navgrid = self._precompute(scenario)
         robot_xy = scenario.base.as_tuple()

@@ -44,6 +44,7 @@ from guide_agent.messages import (
     TaskResult,
     Utterance,
 )
+from guide_agent.places import PlaceMatcher
 from guide_agent.transport import DEFAULT_LISTEN, decode, undeclare_all
 from svp.errors import SvpError
 from svp.models import Point2
@@ -267,6 +268,7 @@ class World:
         self.sim_time_s = 0.0
         self._follow_spent_s = 0.0
         self._destination: str | None = None
+        self._places = PlaceMatcher.from_scenario(scenario)
         self._request_id: str | None = None
         self._goal: _Goal | None = None
         self._gesture: _Gesture | None = None
@@ -607,7 +609,8 @@ class World:
     def _on_request(self, request: GuidanceRequest) -> None:
         if request.visitor_id != self.config.visitor_id:
             return  # another visitor's request: this one keeps doing what it does
-        self._destination = request.destination
+        # the visitor's words, as the agent reads them (a typo still names a place)
+        self._destination = self._places.match(request.destination).destination
         self._request_id = request.request_id
         self._follow_spent_s = 0.0
         if self.visitor_mode in ("stopped",):
