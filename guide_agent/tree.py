@@ -55,13 +55,20 @@ from behaviours.task import (
     TakeRequest,
     Wait,
 )
-from guide_agent.messages import GuidanceRequest, HumanState
-from svp.errors import ScenarioError, SvpError
+from guide_agent.messages import HumanState
+from guide_agent.tree_routes import (
+    destination_pose,
+    destination_words,
+    needs_route,
+    plain_directions,
+    pointing_gave_up,
+    route_of,
+    route_text,
+    second_point_words,
+    walk_allowed,
+)
 from svp.models import PlanResult, Pose2
-from svp.routes.directions import Directions, anchored, second_landmark_candidates
 from svp.routes.models import Route
-from svp.routes.words import default_wording
-from svp.scenario import RouteSpec
 
 if TYPE_CHECKING:
     from guide_agent.agent import AgentConfig
@@ -72,97 +79,6 @@ log = logging.getLogger(__name__)
 def _plan(b: TaskBehaviour) -> PlanResult | None:
     plan: PlanResult | None = b.get("plan")
     return plan
-
-
-def _destination_words(b: TaskBehaviour) -> str:
-    request: GuidanceRequest | None = b.get("request")
-    return landmark_words(request.destination) if request else "there"
-
-
-def current_route(b: TaskBehaviour) -> RouteSpec | None:
-    """The route of the request's destination based on the landmark being pointed at."""
-    request: GuidanceRequest | None = b.get("request")
-    landmark: str | None = b.get("seen") or b.get("landmark")
-    route_name: str | None = b.get("route")
-    if request is None or landmark is None:
-        return None
-    try:
-        routes = b.ctx.scenario.destination(request.destination).routes
-    except ScenarioError:
-        return None
-    matching = [r for r in routes if r.landmark == landmark]
-    named = [r for r in matching if route_name is not None and r.name == route_name]
-    chosen = named or matching
-    return chosen[0] if chosen else None
-
-
-def needs_route(b: TaskBehaviour) -> bool:
-    """Directions are needed unless the scenario says the pointed landmark is the destination
-    itself (a route with a duration of 0, or a hand-written one with no text). With no text,
-    the directions are computed from the building."""
-    route = current_route(b)
-    if route is None or route.route_duration_s == 0.0:
-        return False
-    return bool(route.text.strip()) or route.route_duration_s is None or route.route_duration_s > 0
-
-
-def route_directions(b: TaskBehaviour) -> Directions | None:
-    """Directions computed from the building, from where the visitor stands now, when the
-    scenario has no hand-written text for this route (None otherwise, or on a planner error);
-    the first turn anchored on the second landmark when the robot pointed at one."""
-    directions = _plain_directions(b)
-    second: str | None = b.get("second_landmark")
-    request: GuidanceRequest | None = b.get("request")
-    if directions is None or second is None or request is None:
-        return directions
-    centres = {lm.name: lm.center for lm in b.ctx.scenario.landmarks}
-    pointed = current_route(b)
-    turn, _ = second_landmark_candidates(
-        directions, centres, pointed=pointed.landmark if pointed else None
-    )
-    if turn < 0:
-        return directions
-    return anchored(
-        directions,
-        step=turn,
-        landmark=second,
-        pointed=pointed.landmark if pointed else None,
-        destination=b.ctx.scenario.destination(request.destination).spoken,
-        landmarks=centres,
-    )
-
-
-def _second_point_words(b: TaskBehaviour) -> str:
-    second: str | None = b.get("second_landmark")
-    directions = _plain_directions(b)
-    if second is None or directions is None:
-        return ""
-    turn = next((s for s in directions.route.steps if s.action in ("left", "right")), None)
-    return default_wording().second_point(second, turn.action if turn else "left")
-
-
-def _plain_directions(b: TaskBehaviour) -> Directions | None:
-    """The computed directions for the current route, as they are."""
-    route = current_route(b)
-    request: GuidanceRequest | None = b.get("request")
-    if route is None or request is None or route.text.strip():
-        return None
-    visitor: HumanState | None = b.get("visitor")
-    plan = _plan(b)
-    if visitor is not None:
-        start = (visitor.x, visitor.y)
-    elif plan is not None and plan.visitor is not None:
-        start = (plan.visitor.x, plan.visitor.y)
-    else:
-        return None
-    resolution = b.ctx.params.resolution_m if b.ctx.params is not None else None
-    try:
-        return b.ctx.planner.directions(
-            request.destination, start_xy=start, pointed=route.landmark, resolution_m=resolution
-        )
-    except SvpError as exc:
-        log.warning("no directions from (%.2f, %.2f): %s", start[0], start[1], exc)
-        return None
 
 
 def _base_pose(b: TaskBehaviour) -> Pose2:
@@ -178,35 +94,6 @@ def _guide_pose(b: TaskBehaviour) -> Pose2 | None:
 def _visitor_pose(b: TaskBehaviour) -> Pose2 | None:
     plan = _plan(b)
     return plan.visitor if plan is not None else None
-
-
-def _destination_pose(b: TaskBehaviour) -> Pose2 | None:
-    """Where the request's destination is (the robot walks the visitor there)."""
-    request: GuidanceRequest | None = b.get("request")
-    if request is None:
-        return None
-    try:
-        x, y = b.ctx.scenario.destination(request.destination).position
-    except ScenarioError:
-        return None
-    return Pose2(x=x, y=y)
-
-
-def walk_distance_m(b: TaskBehaviour) -> float | None:
-    """Length of the walk from where the robot is to the destination (None: unknown)."""
-    request: GuidanceRequest | None = b.get("request")
-    nav = b.ctx.bus.nav_state
-    if request is None or nav is None:
-        return None
-    resolution = b.ctx.params.resolution_m if b.ctx.params is not None else None
-    try:
-        d = b.ctx.planner.directions(
-            request.destination, start_xy=(nav.x, nav.y), pointed=None, resolution_m=resolution
-        )
-    except SvpError:
-        return None
-    path = d.route.path
-    return sum(math.dist(path[i], path[i + 1]) for i in range(len(path) - 1))
 
 
 class TreeBuilder:
@@ -469,8 +356,8 @@ class TreeBuilder:
                             self.say(
                                 "Say the route",
                                 "route",
-                                lambda b: _route_text(b),
-                                route_of=_route_of,
+                                lambda b: route_text(b),
+                                route_of=route_of,
                             ),
                         ],
                     ),
@@ -489,13 +376,13 @@ class TreeBuilder:
                 memory=True,
                 children=[
                     ChooseSecondLandmark(
-                        "Landmark near the first turn?", ctx=ctx, directions_of=_plain_directions
+                        "Landmark near the first turn?", ctx=ctx, directions_of=plain_directions
                     ),
                     Say(
                         "Say: and that one",
                         ctx=ctx,
                         act="point",
-                        compose=lambda b: (_second_point_words(b), b.get("second_landmark"), None),
+                        compose=lambda b: (second_point_words(b), b.get("second_landmark"), None),
                     ),
                     PointAt(
                         "Point at the second landmark",
@@ -527,15 +414,15 @@ class TreeBuilder:
                 Check(
                     "Near enough to walk there?",
                     ctx=ctx,
-                    predicate=lambda b: _walk_allowed(b, c.accompany_max_m),
+                    predicate=lambda b: walk_allowed(b, c.accompany_max_m),
                     because=f"a walk of at most {c.accompany_max_m:g} m to the destination",
                 ),
                 SetPhase("guiding", ctx=ctx),
                 self.say(
                     "Offer to walk there",
                     "ask_to_follow",
-                    lambda b: f"Let me walk you to {_destination_words(b)}: please come with me.",
-                    target_of=_destination_pose,
+                    lambda b: f"Let me walk you to {destination_words(b)}: please come with me.",
+                    target_of=destination_pose,
                 ),
                 WaitForAnswer(
                     "Will you come?",
@@ -549,7 +436,7 @@ class TreeBuilder:
                     "Walk together",
                     policy=ParallelPolicy.SuccessOnAll(synchronise=True),
                     children=[
-                        self.move_to("Robot to the destination", _destination_pose),
+                        self.move_to("Robot to the destination", destination_pose),
                         VisitorFollows(
                             "Visitor reaches the destination",
                             ctx=ctx,
@@ -560,14 +447,14 @@ class TreeBuilder:
                             wander_m=c.wander_m,
                             timeout_s=c.accompany_timeout_s,
                             lost_s=c.perception_lost_s,
-                            target=_destination_pose,
+                            target=destination_pose,
                         ),
                     ],
                 ),
                 self.say(
                     "Here it is",
                     "arrive",
-                    lambda b: f"Here we are: {_destination_words(b)}.",
+                    lambda b: f"Here we are: {destination_words(b)}.",
                 ),
             ],
         )
@@ -609,7 +496,7 @@ class TreeBuilder:
                 self.say(
                     "Acknowledge",
                     "acknowledge",
-                    lambda b: f"Sure, let me show you the way to {_destination_words(b)}.",
+                    lambda b: f"Sure, let me show you the way to {destination_words(b)}.",
                 ),
                 WaitForVisitor(
                     "Locate visitor and robot", ctx=ctx, timeout_s=self.config.perception_lost_s
@@ -685,46 +572,6 @@ class TreeBuilder:
             policy=ParallelPolicy.SuccessOnAll(synchronise=False),
             children=[VisitorToBlackboard("Perception to blackboard", ctx=ctx), task],
         )
-
-
-#: Failures after which walking the visitor to the destination helps: no placement to point
-#: from, or the landmark still not seen after every fallback (PlanPlacement, WaitForAnswer,
-#: ChooseVisibleFallback write these).
-POINTING_GAVE_UP = ("no placement found", "no other landmark", "the visitor did not see")
-
-
-def pointing_gave_up(b: TaskBehaviour) -> bool:
-    """No placement was found, or the visitor said they did not see the last landmark (a
-    visitor who stops answering may have left: walking them somewhere would be walking alone).
-    """
-    failure: str | None = b.get("failure")
-    if failure is None or not failure.startswith(POINTING_GAVE_UP):
-        return False
-    if failure.startswith("no placement found"):
-        return True
-    return b.get("last_answer") in ("not_seen", "no")
-
-
-def _walk_allowed(b: TaskBehaviour, max_m: float) -> bool:
-    if max_m <= 0.0:
-        return False
-    d = walk_distance_m(b)
-    return d is not None and d <= max_m
-
-
-def _route_text(b: TaskBehaviour) -> str:
-    route = current_route(b)
-    if route is None:
-        return ""
-    if route.text.strip():
-        return route.text
-    directions = route_directions(b)
-    return directions.text if directions is not None else ""
-
-
-def _route_of(b: TaskBehaviour) -> Route | None:
-    directions = route_directions(b)
-    return directions.route if directions is not None else None
 
 
 def build_tree(*, ctx: TaskContext, config: AgentConfig, queue: RequestQueue) -> Parallel:

@@ -105,7 +105,7 @@ class PlannerParams(_Strict):
     visitor_directions: int = Field(
         24,
         ge=4,
-        le=360,
+        le=72,
         description="How many directions around the robot the visitor may stand at, at the "
         "interaction distance D_I (every 360/K deg; 24: every 15 deg, so a side-by-side "
         "window of 30 deg always holds two).",
@@ -169,13 +169,13 @@ class PlannerParams(_Strict):
     max_verified_candidates: int = Field(
         256,
         ge=1,
-        le=100_000,
+        le=4096,
         description="The best candidates are re-measured with the ray caster at the agents' "
         "true eye heights, each agent's body a cylinder hiding what lies behind it from the "
         "other; the search walks down the ranking until one passes, at most this many.",
     )
     verification_rays: int = Field(
-        1024, ge=64, le=65_536, description="Rays per landmark and eye in that re-measurement."
+        1024, ge=64, le=8192, description="Rays per landmark and eye in that re-measurement."
     )
     prefer_start: bool = Field(
         False,

@@ -11,7 +11,6 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +20,7 @@ from scipy.ndimage import binary_dilation
 
 from svp.cache import MIN_SCORE, Grids, load_or_build_grids
 from svp.constraints import elevation_rad, interaction_distance_ok, visitor_threshold
-from svp.cost import CostTerms, CostWeights, eq1_cost
+from svp.cost import CostWeights, eq1_cost
 from svp.errors import RequestError, ScenarioError
 from svp.measure import Remeasurer
 from svp.models import (
@@ -30,14 +29,22 @@ from svp.models import (
     PlanRequest,
     PlanResult,
     Point2,
-    Pose2,
     VisitorModel,
+)
+from svp.placement import (
+    Placement,
+    cells_in_play,
+    check_thresholds,
+    cost_of_choice,
+    exit_point,
+    fmt,
+    snap,
+    why,
 )
 from svp.routes.directions import Directions
 from svp.routes.service import DirectionsService
 from svp.scenario import Scenario, load_scenario
 from svp.search import (
-    Choice,
     Evaluation,
     Problem,
     SearchOutcome,
@@ -146,7 +153,7 @@ class Planner:
             destination=destination,
             start_xy=start_xy,
             pointed=pointed,
-            goal_xy=_exit_point(nav, x, y, d_visitor),
+            goal_xy=exit_point(nav, x, y, d_visitor),
         )
 
     def visible_together(
@@ -227,15 +234,15 @@ class Planner:
                     f"unknown landmark {name!r} (scenario {self.scenario.name!r} has: "
                     f"{', '.join(vis.landmark_names)})"
                 )
-        _check_thresholds(request)
-        g0 = _snap(nav, request.guide, "guide")
-        v0 = _snap(nav, request.visitor, "visitor")
+        check_thresholds(request)
+        g0 = snap(nav, request.guide, "guide")
+        v0 = snap(nav, request.visitor, "visitor")
         g0_xy, v0_xy = nav.center_of(*g0), nav.center_of(*v0)
         d_guide = nav.distances_from(*g0_xy)
         if request.base is None:
             d_base = d_guide
         else:
-            b0 = _snap(nav, request.base, "base")
+            b0 = snap(nav, request.base, "base")
             d_base = nav.distances_from(*nav.center_of(*b0))
             if not math.isfinite(float(d_base[g0])):
                 raise RequestError(
@@ -251,9 +258,7 @@ class Planner:
                 dest_points.append(p)
             entry_dest.append(dest_points.index(p))
         d_visitor = nav.distances_from(*v0_xy)
-        d_dest = [
-            self._distances_to(nav, _exit_point(nav, x, y, d_visitor)) for x, y in dest_points
-        ]
+        d_dest = [self._distances_to(nav, exit_point(nav, x, y, d_visitor)) for x, y in dest_points]
 
         res = float(nav.resolution_m)
         gh, vh = request.guide_model.eye_height_m, request.visitor_model.eye_height_m
@@ -262,13 +267,13 @@ class Planner:
             lm.route_duration_s is None or lm.route_complexity is None for lm in request.landmarks
         )
         if generated or not (vis.covers(gh) and vis.covers(vh)):
-            needed = _cells_in_play(
+            needed = cells_in_play(
                 request, nav, d_guide=d_guide, d_base=d_base, d_visitor=d_visitor
             )
         durations, complexities = self._route_inputs(
             request,
             nav,
-            [_exit_point(nav, x, y, d_visitor) for x, y in dest_points],
+            [exit_point(nav, x, y, d_visitor) for x, y in dest_points],
             entry_dest,
             needed.get("visitor"),
         )
@@ -330,7 +335,10 @@ class Planner:
             field = None
             if lm.route_duration_s is None or lm.route_complexity is None:
                 field = service.indic_field(
-                    goal_xy=goals[entry_dest[e]], needed=needed, destination=name
+                    goal_xy=goals[entry_dest[e]],
+                    needed=needed,
+                    destination=name,
+                    near_xy=request.visitor.as_tuple(),
                 )
             if lm.route_duration_s is None:
                 assert field is not None
@@ -414,9 +422,9 @@ class Planner:
                 result.landmark,
                 f" (route {result.route})" if result.route else "",
                 result.cost,
-                _why(result),
-                _fmt(result.guide),
-                _fmt(result.visitor),
+                why(result),
+                fmt(result.guide),
+                fmt(result.visitor),
                 result.states_explored,
                 result.candidates_rejected,
                 result.planning_time_s,
@@ -499,7 +507,7 @@ class Planner:
                     max_candidates=request.params.max_verified_candidates,
                 )
                 if best.state is not None and best.entry is not None:
-                    found = _cost_of_choice(ev, best)
+                    found = cost_of_choice(ev, best)
                     reason = (
                         f"the {outcome.search} search explored {outcome.states_explored} states "
                         f"from the start and found no valid one, but an exhaustive search finds "
@@ -513,7 +521,7 @@ class Planner:
                 search=outcome.search,
             )
         state, entry = choice.state, choice.entry
-        placement = _Placement(
+        placement = Placement(
             guide_xy=p.cell_xy(np.array([ev.guide_cell[state]]))[0],
             visitor_xy=ev.visitor_xy[state],
             entry=entry,
@@ -524,7 +532,7 @@ class Planner:
         )
         return placement.result(self, request, ev, outcome)
 
-    def _start_placement(self, request: PlanRequest, p: Problem) -> _Placement | None:
+    def _start_placement(self, request: PlanRequest, p: Problem) -> Placement | None:
         """The current positions, as they are, when they already are a valid placement: every
         constraint checked at the real positions, visibility re-measured with the bodies."""
         pr, gm, vm = p.params, p.guide_model, p.visitor_model
@@ -590,186 +598,6 @@ class Planner:
             landmark_center=centers[[e]],
         )
         log.info("plan: the start is already a valid placement, kept (prefer_start)")
-        return _Placement(
+        return Placement(
             guide_xy=g, visitor_xy=v, entry=e, terms=one, d_guide_m=0.0, d_visitor_m=0.0, rejected=0
         )
-
-
-@dataclass(frozen=True, kw_only=True)
-class _Placement:
-    """A chosen placement, on cell centres or (start kept) at the real positions."""
-
-    guide_xy: np.ndarray
-    visitor_xy: np.ndarray
-    entry: int
-    terms: CostTerms
-    d_guide_m: float
-    d_visitor_m: float
-    rejected: int
-
-    def result(
-        self, planner: Planner, request: PlanRequest, ev: Evaluation, outcome: SearchOutcome
-    ) -> PlanResult:
-        p = ev.problem
-        g_xy, v_xy = self.guide_xy, self.visitor_xy
-        lm = int(p.entry_landmark[self.entry])
-        center = p.landmark_center[lm]
-        yaw_v = math.atan2(center[1] - v_xy[1], center[0] - v_xy[0])
-        yaw_g = _bisector_yaw(g_xy, v_xy, center[:2])
-        # every requested landmark, re-measured here with the bodies: what both really see.
-        # Landmarks the grid shows at under half the thresholds from both spots' cells cannot
-        # pass once bodies are added (they only hide), and are not cast again.
-        L = len(p.landmark_names)
-        thr_v = visitor_threshold(p.params, p.visitor_model)
-        gcell, vcell = _cell_index(p, g_xy), _cell_index(p, v_xy)
-        flat_g = p.guide_score.reshape(L, -1)[:, gcell]
-        flat_v = p.visitor_score.reshape(L, -1)[:, vcell]
-        maybe = (flat_g >= 0.5 * p.params.v_min_guide) & (flat_v >= 0.5 * thr_v)
-        maybe[lm] = True
-        gs, vs = np.zeros(L), np.zeros(L)
-        idx = np.flatnonzero(maybe)
-        n = len(idx)
-        gs[idx], vs[idx] = planner._measure(p, np.tile(g_xy, (n, 1)), np.tile(v_xy, (n, 1)), idx)
-        seen = (gs >= p.params.v_min_guide) & (vs >= thr_v)
-        request_names = list(dict.fromkeys(lm_.name for lm_ in request.landmarks))
-        visible = [n for n in request_names if seen[p.landmark_names.index(n)]]
-        cost_terms = self.terms.at(0)
-        cost_terms["d_guide_m"] = self.d_guide_m
-        cost_terms["d_visitor_m"] = self.d_visitor_m
-        cost_terms["guide_score"] = float(gs[lm])
-        cost_terms["visitor_score"] = float(vs[lm])
-        return PlanResult(
-            status="ok",
-            guide=Pose2(x=round(float(g_xy[0]), 9), y=round(float(g_xy[1]), 9), yaw=yaw_g),
-            visitor=Pose2(x=round(float(v_xy[0]), 9), y=round(float(v_xy[1]), 9), yaw=yaw_v),
-            landmark=p.landmark_names[lm],
-            route=request.landmarks[self.entry].route,
-            visible_landmarks=visible,
-            cost=float(self.terms.cost[0]),
-            cost_terms=cost_terms,
-            # guiding (§II): the visitor is asked to walk with the robot (the authors: 0.4 m
-            # or more); the robot alone taking a step beside the visitor is not guiding
-            guiding=bool(self.d_visitor_m >= p.params.guiding_threshold_m),
-            states_explored=outcome.states_explored,
-            candidates_rejected=self.rejected,
-            search=outcome.search,
-        )
-
-
-def _cell_index(p: Problem, xy: np.ndarray) -> int:
-    """Flat index of the grid cell holding a point (clipped to the grid)."""
-    ny, nx = p.shape
-    ix = int(np.clip(np.floor((xy[0] - p.origin_xy[0]) / p.resolution_m + 0.5), 0, nx - 1))
-    iy = int(np.clip(np.floor((xy[1] - p.origin_xy[1]) / p.resolution_m + 0.5), 0, ny - 1))
-    return iy * nx + ix
-
-
-def _cost_of_choice(ev: Evaluation, choice: Choice) -> float:
-    assert choice.state is not None and choice.entry is not None
-    return float(ev.terms(choice.state, choice.entry, visitor_score=choice.visitor_score).cost[0])
-
-
-def _check_thresholds(request: PlanRequest) -> None:
-    """Thresholds below the grid's floor would read "not visible" where a landmark is faintly
-    visible (cells beyond a landmark's reach of MIN_SCORE hold 0): refuse them."""
-    pr = request.params
-    for name, value in (
-        ("params.v_min_guide", pr.v_min_guide),
-        (
-            "visitor threshold params.v_min_visitor / visitor_model.acuity",
-            visitor_threshold(pr, request.visitor_model),
-        ),
-    ):
-        if value < MIN_SCORE:
-            raise RequestError(
-                f"{name} is {value:.3g}, below {MIN_SCORE:g}, the lowest visibility score the "
-                "grids measure (beyond a landmark's reach they hold 0)"
-            )
-
-
-def _cells_in_play(
-    request: PlanRequest,
-    nav: Any,
-    *,
-    d_guide: np.ndarray,
-    d_base: np.ndarray,
-    d_visitor: np.ndarray,
-) -> dict[str, np.ndarray]:
-    """The cells a request can place each agent on: the guide within range of its base, the
-    visitor on the interaction ring around those (what an off-layer eye height must measure)."""
-    pr = request.params
-    max_range = request.guide_model.max_range_m
-    guide = (
-        nav.free
-        & np.isfinite(d_guide)
-        & np.isfinite(d_base)
-        & ((d_base < max_range) | (d_base == 0))
-    )
-    reach = pr.interaction_distance_m * (1.0 + pr.interaction_tolerance)
-    n = int(math.ceil(reach / float(nav.resolution_m)))
-    dy, dx = np.mgrid[-n : n + 1, -n : n + 1]
-    disk = np.hypot(dy, dx) * float(nav.resolution_m) <= reach + 1e-9
-    visitor = binary_dilation(guide, structure=disk) & nav.free & np.isfinite(d_visitor)
-    return {"guide": np.asarray(guide), "visitor": np.asarray(visitor)}
-
-
-def _snap(nav: Any, p: Point2, who: str) -> tuple[int, int]:
-    try:
-        cell = nav.nearest_free(p.x, p.y)
-    except RequestError as exc:
-        raise RequestError(f"{who} position: {exc}") from None
-    return (int(cell[0]), int(cell[1]))
-
-
-def _exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[float, float]:
-    """Where the visitor leaves the grid on the way to (x, y) (§V-A): the point itself on a free
-    cell the visitor can reach, else the centre of the reachable free cell nearest it (off the
-    map, in an obstacle, or on a free island no path reaches: NavGrid.exit_point's rule, reusing
-    the visitor's path lengths instead of running Dijkstra again)."""
-    cell = nav.cell_of(x, y)
-    if cell is not None and nav.free[cell] and math.isfinite(float(d_visitor[cell])):
-        return (float(x), float(y))
-    X, Y = nav.centers()
-    d2 = np.where(np.isfinite(d_visitor), (X - x) ** 2 + (Y - y) ** 2, np.inf)
-    best = int(np.argmin(d2))
-    if not math.isfinite(float(d2.flat[best])):
-        raise RequestError(f"destination ({x:.2f}, {y:.2f}): no free cell is reachable")
-    iy, ix = divmod(best, nav.shape[1])
-    cx, cy = nav.center_of(iy, ix)
-    log.info(
-        "destination (%.2f, %.2f) is not on floor the visitor can reach: the visitor leaves "
-        "the map at (%.2f, %.2f)",
-        x,
-        y,
-        cx,
-        cy,
-    )
-    return (float(cx), float(cy))
-
-
-def _fmt(pose: Pose2 | None) -> str:
-    return "-" if pose is None else f"({pose.x:.2f}, {pose.y:.2f})"
-
-
-def _why(result: PlanResult) -> str:
-    t = result.cost_terms
-    return (
-        f"guiding {t.get('t_guide_s', 0.0):.1f} s, directions {t.get('t_indic_s', 0.0):.1f} s, "
-        f"then {t.get('t_destination_s', 0.0):.1f} s to go, visibility deficit "
-        f"{t.get('visibility_deficit', 0.0):.2f}, angle factor {t.get('angle_factor', 0.0):.2f}"
-    )
-
-
-def _bisector_yaw(guide: np.ndarray, visitor: np.ndarray, landmark: np.ndarray) -> float:
-    """Heading halfway between the visitor and the landmark, so the guide can look at both."""
-    a = visitor - guide
-    b = landmark - guide
-    na, nb = float(np.hypot(*a)), float(np.hypot(*b))
-    if nb < 1e-9:
-        return math.atan2(a[1], a[0])
-    if na < 1e-9:
-        return math.atan2(b[1], b[0])
-    s = a / na + b / nb
-    if float(np.hypot(*s)) < 1e-9:  # opposite directions: face sideways, both at the edges
-        return math.atan2(b[1], b[0]) + math.pi / 2.0
-    return math.atan2(s[1], s[0])

@@ -14,6 +14,7 @@ import threading
 import time
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from svp.navgrid import NavGrid
 from svp.routes.directions import Directions, compute_directions
@@ -24,6 +25,10 @@ log = logging.getLogger(__name__)
 
 #: A destination's landmark is one of its routes' landmarks this close to it (m).
 DESTINATION_LANDMARK_M = 3.0
+#: Spots whose directions one call computes at most (the others borrow their neighbours').
+CELLS_PER_CALL = 300
+#: Goals whose shortest-path tree and directions are kept (oldest forgotten first).
+MAX_GOALS = 64
 
 
 class DirectionsService:
@@ -72,6 +77,8 @@ class DirectionsService:
         if tree is None:
             tree = self.navgrid.predecessors_to(goal_xy)
             with self._lock:
+                if len(self._trees) >= MAX_GOALS:
+                    self._trees.pop(next(iter(self._trees)))
                 self._trees[key] = tree
         return tree
 
@@ -101,10 +108,19 @@ class DirectionsService:
         )
 
     def indic_field(
-        self, *, goal_xy: tuple[float, float], needed: np.ndarray, destination: str | None
+        self,
+        *,
+        goal_xy: tuple[float, float],
+        needed: np.ndarray,
+        destination: str | None,
+        near_xy: tuple[float, float] | None = None,
+        budget: int = CELLS_PER_CALL,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(T_Indic s, C_Indic) float [ny, nx] of the directions from each ``needed`` cell to
-        ``goal_xy``; inf elsewhere. Cells already computed for this goal are reused."""
+        ``goal_xy``; inf elsewhere. Cells already computed for this goal are reused; at most
+        ``budget`` new ones are computed per call, those nearest ``near_xy`` first, and the
+        other needed cells take the values of the nearest computed cell until a later call
+        computes them (a plan's time stays bounded however wide its range)."""
         key = (round(goal_xy[0], 6), round(goal_xy[1], 6))
         shape = self.navgrid.shape
         with self._lock:
@@ -113,6 +129,13 @@ class DirectionsService:
                 (np.full(shape, np.inf), np.full(shape, np.inf), np.zeros(shape, dtype=bool)),
             )
         todo = np.argwhere(needed & ~done & self.navgrid.free)
+        if len(todo) > budget:
+            if near_xy is not None:
+                centre = np.array(self.navgrid.cell_of(*near_xy) or todo[0], dtype=float)
+                order = np.argsort(np.hypot(*(todo - centre).T), kind="stable")
+                todo = todo[order[:budget]]
+            else:
+                todo = todo[:budget]
         if len(todo):
             t0 = time.perf_counter()
             t_s, c, done = t_s.copy(), c.copy(), done.copy()
@@ -142,6 +165,8 @@ class DirectionsService:
                     continue
                 t_s[iy, ix], c[iy, ix], done[iy, ix] = d.duration_s, d.complexity, True
             with self._lock:
+                if len(self._fields) >= MAX_GOALS:  # a bounded cache, whatever is asked
+                    self._fields.pop(next(iter(self._fields)))
                 self._fields[key] = (t_s, c, done)
             log.info(
                 "directions to (%.1f, %.1f) from %d spots in %.2f s (T_Indic, C_Indic)",
@@ -150,4 +175,9 @@ class DirectionsService:
                 len(todo),
                 time.perf_counter() - t0,
             )
+        missing = needed & self.navgrid.free & ~done
+        if missing.any() and done.any():
+            _, (iy, ix) = distance_transform_edt(~done, return_indices=True)
+            t_s, c = t_s.copy(), c.copy()
+            t_s[missing], c[missing] = t_s[iy[missing], ix[missing]], c[iy[missing], ix[missing]]
         return t_s, c

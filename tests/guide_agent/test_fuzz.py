@@ -241,7 +241,7 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
         assert all(r["outcome"] == "rejected" for r in s.recorder.on("task/result"))
 
     d = s.serve(["hall"])
-    assert [r.outcome for r in d.results] == ["succeeded"]
+    assert [r.outcome for r in d.results] == ["succeeded"], [r.reason for r in d.results]
 
 
 PLAN_TEMPLATE: dict[str, Any] = {
@@ -304,4 +304,4 @@ def test_fuzzed_plan_queries_get_one_single_line_reply_error_each(
     assert reply.ok is not None, reply.err.payload.to_string() if reply.err else ""
     assert json.loads(reply.ok.payload.to_bytes())["status"] == "ok"
     d = s.serve(["hall"])
-    assert [r.outcome for r in d.results] == ["succeeded"]
+    assert [r.outcome for r in d.results] == ["succeeded"], [r.reason for r in d.results]

@@ -434,7 +434,7 @@ def test_every_ok_plan_meets_every_constraint(
 
 def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_map() -> None:
     from svp.navgrid import NavGrid
-    from svp.planner import _exit_point
+    from svp.placement import exit_point as _exit_point
 
     free = np.zeros((10, 20), dtype=bool)
     free[1:9, 1:9] = True  # the visitor's room
