@@ -27,8 +27,14 @@ def _plan(b: TaskBehaviour) -> PlanResult | None:
 
 
 def destination_words(b: TaskBehaviour) -> str:
+    """What the robot calls the requested place: its title ("the Bookshop"), else its name."""
     request: GuidanceRequest | None = b.get("request")
-    return landmark_words(request.destination) if request else "there"
+    if request is None:
+        return "there"
+    try:
+        return b.ctx.scenario.destination(request.destination).spoken
+    except ScenarioError:
+        return landmark_words(request.destination)
 
 
 def current_route(b: TaskBehaviour) -> RouteSpec | None:
