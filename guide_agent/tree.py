@@ -9,9 +9,13 @@ blackboard every tick, whose second branch is the task)::
     └── Guidance task (sequence)
         ├── Take a request
         └── Serve, else recover (selector)
-            ├── Serve: acknowledge, locate both, plan and guide (re-planned a bounded number of
-            │   times), point until seen (again, then fallbacks), route if any, farewell,
-            │   return to base, result succeeded
+            ├── Serve: acknowledge, locate both, then show the way (selector):
+            │   ├── point and explain: plan and guide (re-planned a bounded number of times),
+            │   │   point until seen (again, then fallbacks), route if any (a second landmark
+            │   │   pointed at along the way when the computed directions turn near one)
+            │   └── walk the visitor there, when no placement worked or they did not see
+            │       (at most accompany_max_m), then "here we are"
+            │   then farewell, return to base, result succeeded
             │   (beside it, "Peers alive" fails the moment a watched peer's liveliness token
             │   goes: the running step is pre-empted, its motion cancelled)
             └── Recover: apologize, return to base (unless navigation died), result failed
@@ -139,6 +143,29 @@ class TreeBuilder:
             silence_s=self.config.perception_lost_s,
         )
 
+    def visitor_follows(
+        self,
+        name: str,
+        *,
+        until_arrived: bool,
+        timeout_s: float,
+        target: Callable[[TaskBehaviour], Pose2 | None] | None = None,
+    ) -> VisitorFollows:
+        """Watch the visitor walk to their placement (or ``target``) with the config's bounds."""
+        c = self.config
+        return VisitorFollows(
+            name,
+            ctx=self.ctx,
+            until_arrived=until_arrived,
+            tolerance_m=c.arrival_tolerance_m,
+            progress_m=c.follow_progress_m,
+            stall_s=c.follow_stall_s,
+            wander_m=c.wander_m,
+            timeout_s=timeout_s,
+            lost_s=c.perception_lost_s,
+            target=target,
+        )
+
     # --- steps ----------------------------------------------------------------------------
 
     def guiding_needed(self, b: TaskBehaviour) -> bool:
@@ -183,16 +210,8 @@ class TreeBuilder:
                     failure_reason="the visitor declined to follow",
                 ),
                 self._move_with_visitor(),
-                VisitorFollows(
-                    "Visitor arrives",
-                    ctx=ctx,
-                    until_arrived=True,
-                    tolerance_m=c.arrival_tolerance_m,
-                    progress_m=c.follow_progress_m,
-                    stall_s=c.follow_stall_s,
-                    wander_m=c.wander_m,
-                    timeout_s=c.follow_timeout_s,
-                    lost_s=c.perception_lost_s,
+                self.visitor_follows(
+                    "Visitor arrives", until_arrived=True, timeout_s=c.follow_timeout_s
                 ),
             ],
         )
@@ -237,16 +256,8 @@ class TreeBuilder:
     def _move_with_visitor(self) -> Parallel:
         c = self.config
         move = self.move_to("Robot to placement", _guide_pose)
-        watch = VisitorFollows(
-            "Visitor comes along",
-            ctx=self.ctx,
-            until_arrived=False,
-            tolerance_m=c.arrival_tolerance_m,
-            progress_m=c.follow_progress_m,
-            stall_s=c.follow_stall_s,
-            wander_m=c.wander_m,
-            timeout_s=c.follow_timeout_s,
-            lost_s=c.perception_lost_s,
+        watch = self.visitor_follows(
+            "Visitor comes along", until_arrived=False, timeout_s=c.follow_timeout_s
         )
         return Parallel(
             "Move with the visitor",
@@ -437,16 +448,10 @@ class TreeBuilder:
                     policy=ParallelPolicy.SuccessOnAll(synchronise=True),
                     children=[
                         self.move_to("Robot to the destination", destination_pose),
-                        VisitorFollows(
+                        self.visitor_follows(
                             "Visitor reaches the destination",
-                            ctx=ctx,
                             until_arrived=True,
-                            tolerance_m=c.arrival_tolerance_m,
-                            progress_m=c.follow_progress_m,
-                            stall_s=c.follow_stall_s,
-                            wander_m=c.wander_m,
                             timeout_s=c.accompany_timeout_s,
-                            lost_s=c.perception_lost_s,
                             target=destination_pose,
                         ),
                     ],
