@@ -138,9 +138,8 @@ def test_interrupted_demo_stops_its_children(hall: Hall) -> None:
 def test_unknown_scenario_exits_2_with_one_line() -> None:
     proc = demo("no_such_scenario", timeout_s=60.0)
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == [
-        line for line in proc.stderr.splitlines() if "unknown scenario 'no_such_scenario'" in line
-    ]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unknown scenario 'no_such_scenario'" in lines[0], proc.stderr
 
 
 @pytest.mark.parametrize(

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
+import json
 import threading
 import time
 from collections.abc import Iterator
@@ -309,8 +310,22 @@ def test_access_control_keeps_a_strangers_request_from_the_agent(
     guest = dep.open(as_user("guest", "guest-secret"))
     assert wait_for_token(guest, keys.alive(AGENT), timeout_s=5.0)  # it may watch the robot
     stranger_request(guest, keys)
-    plan_replies = list(guest.get(keys.svp_plan, payload=b"{}", timeout=1.0))
+    # a valid request, which the robot's queryable would answer with a plan: the guest gets no
+    # answer at all (an invalid one would get an error whether access control works or not)
+    valid = json.dumps(
+        {
+            "guide": {"x": 1.5, "y": 2.0},
+            "visitor": {"x": 2.25, "y": 2.0},
+            "destination": {"x": 11.0, "y": 4.0},
+            "landmarks": [{"name": "hall_sign", "route_duration_s": 0.0, "route_complexity": 0}],
+        }
+    ).encode()
+    plan_replies = list(guest.get(keys.svp_plan, payload=valid, timeout=1.0))
     assert all(r.ok is None for r in plan_replies)  # its query never reached the queryable
+    robot = dep.open(as_user("robot", "robot-secret"))
+    assert wait_for_token(robot, keys.alive(AGENT), timeout_s=5.0)  # routes are up
+    answered = list(robot.get(keys.svp_plan, payload=valid, timeout=10.0))
+    assert [r.ok is not None for r in answered] == [True]  # the same query from the robot: a plan
     nobody = dep.open(connecting(endpoint))  # no credentials: not even a session
     assert not wait_for_token(nobody, keys.alive(AGENT), timeout_s=1.0)
     stranger_request(nobody, keys)

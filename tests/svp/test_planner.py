@@ -318,26 +318,7 @@ def test_unknown_destination_is_named(wall_planner: Planner) -> None:
 # --- every ok answer meets every constraint, re-checked from the mesh ------------------------
 
 
-@settings(
-    max_examples=30,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-    derandomize=True,
-)
-@given(
-    gx=st.floats(0.5, 5.4),
-    gy=st.floats(0.5, 7.5),
-    g_east=st.booleans(),
-    vx=st.floats(0.5, 5.4),
-    vy=st.floats(0.5, 7.5),
-    v_east=st.booleans(),
-    max_range_m=st.floats(1.0, 12.0),
-    eye_height_m=st.sampled_from([1.1, 1.5, 1.9]),
-    acuity=st.floats(0.7, 1.5),
-    search=st.sampled_from(["exhaustive", "propagation", "propagation_restart"]),
-    with_sign_a=st.booleans(),
-)
-def test_every_ok_plan_meets_every_constraint(
+def _check_plan(
     wall_planner: Planner,
     gx: float,
     gy: float,
@@ -350,7 +331,8 @@ def test_every_ok_plan_meets_every_constraint(
     acuity: float,
     search: str,
     with_sign_a: bool,
-) -> None:
+) -> str:
+    """Plan one request and, when it is ok, re-check every constraint from the mesh."""
     # either side of the wall (x = 6), never on it: positions in walls are bad-input tests
     gx, vx = gx + 6.1 * g_east, vx + 6.1 * v_east
     guide_m = GuideModel(max_range_m=max_range_m)
@@ -370,7 +352,7 @@ def test_every_ok_plan_meets_every_constraint(
     result = wall_planner.plan(req)
     if result.status != "ok":
         assert result.reason
-        return
+        return result.status
     scenario = wall_planner.scenario
     res = scenario.spec.grid.resolution_m
     assert result.guide is not None and result.visitor is not None and result.landmark
@@ -430,6 +412,65 @@ def test_every_ok_plan_meets_every_constraint(
         both_g = with_visitor.landmark_solid_angle(g, index) / VISIBILITY_UNIT_SR
         assert both_v >= 0.97 * params.v_min_visitor / acuity, name
         assert both_g >= 0.97 * params.v_min_guide, name
+    return result.status
+
+
+def test_every_ok_plan_meets_every_constraint(wall_planner: Planner) -> None:
+    """The property over 30 requests; most of them must be ok, or it would check nothing."""
+    statuses: list[str] = []
+
+    @settings(
+        max_examples=30,
+        deadline=None,
+        suppress_health_check=[HealthCheck.function_scoped_fixture],
+        derandomize=True,
+    )
+    @given(
+        gx=st.floats(0.5, 5.4),
+        gy=st.floats(0.5, 7.5),
+        g_east=st.booleans(),
+        vx=st.floats(0.5, 5.4),
+        vy=st.floats(0.5, 7.5),
+        v_east=st.booleans(),
+        max_range_m=st.floats(1.0, 12.0),
+        eye_height_m=st.sampled_from([1.1, 1.5, 1.9]),
+        acuity=st.floats(0.7, 1.5),
+        search=st.sampled_from(["exhaustive", "propagation", "propagation_restart"]),
+        with_sign_a=st.booleans(),
+    )
+    def check(
+        gx: float,
+        gy: float,
+        g_east: bool,
+        vx: float,
+        vy: float,
+        v_east: bool,
+        max_range_m: float,
+        eye_height_m: float,
+        acuity: float,
+        search: str,
+        with_sign_a: bool,
+    ) -> None:
+        statuses.append(
+            _check_plan(
+                wall_planner,
+                gx,
+                gy,
+                g_east,
+                vx,
+                vy,
+                v_east,
+                max_range_m,
+                eye_height_m,
+                acuity,
+                search,
+                with_sign_a,
+            )
+        )
+
+    check()
+    assert len(statuses) >= 30
+    assert statuses.count("ok") >= 10, statuses
 
 
 def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_map() -> None:
