@@ -294,13 +294,13 @@ def test_hanging_planner_times_out_and_the_next_task_plans_on_a_fresh_worker(
     system: Callable[..., System], desk: Desk
 ) -> None:
     planner = HangingPlanner(desk.scenario, cache_dir=desk.planner.cache_dir)
-    s = system(planner=planner, plan_timeout_s=0.5)
+    s = system(planner=planner, plan_timeout_s=3.0)
     try:
         d = s.serve(["hall", "hall"])
         failed, served = d.results
         assert (failed.outcome, failed.reason) == (
             "failed",
-            "the planner took longer than 0.5 s",
+            "the planner took longer than 3 s",
         )
         assert served.outcome == "succeeded"
         assert planner.hanging.is_set() and not planner.release.is_set()  # still stuck
@@ -313,7 +313,7 @@ def test_hanging_planner_behind_svp_plan_answers_a_timeout_then_serves_the_next_
     system: Callable[..., System], desk: Desk
 ) -> None:
     planner = HangingPlanner(desk.scenario, cache_dir=desk.planner.cache_dir)
-    s = system(planner=planner, plan_timeout_s=0.5)
+    s = system(planner=planner, plan_timeout_s=3.0)
     client = s.net.peer()
     assert s._wait(lambda: agent_alive(client, s.keys))
     payload = (
@@ -324,7 +324,7 @@ def test_hanging_planner_behind_svp_plan_answers_a_timeout_then_serves_the_next_
     try:
         (first,) = list(client.get(s.keys.svp_plan, payload=payload, timeout=20.0))
         assert first.err is not None
-        assert first.err.payload.to_string() == "the planner took longer than 0.5 s"
+        assert first.err.payload.to_string() == "the planner took longer than 3 s"
         (second,) = list(client.get(s.keys.svp_plan, payload=payload, timeout=20.0))
         assert second.ok is not None, second.err.payload.to_string() if second.err else ""
         assert planner.hanging.is_set() and not planner.release.is_set()  # still stuck

@@ -94,6 +94,10 @@ def test_burst_of_100_requests_each_gets_exactly_one_result_by_the_queue_policy(
         served = [r for r in results if r.outcome != "rejected"]
         assert all(r.reason is not None and r.reason.startswith("busy") for r in busy)
         assert len(served) >= queue_size + 1  # the one in service and a full queue
+        # the queue is bounded: a burst of this size overflows it, and what does not fit is
+        # refused at once (the served ones are far fewer than the burst)
+        assert busy and len(served) + len(busy) == len(sent)
+        assert len(served) < len(sent) // 2
         assert all(r.outcome == "succeeded" for r in served)
         # every rejected visitor heard an apology naming the reason
         apologies = {

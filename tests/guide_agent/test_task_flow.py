@@ -204,7 +204,8 @@ def test_visitor_stops_following_replan_then_fail_back_at_base(
     spoken = acts(system, result.request_id)
     assert spoken.count("ask_to_follow") >= 2, f"re-planned and asked again: {spoken}"
     assert "point" not in spoken
-    assert spoken[-1] in ("apologize", "farewell")
+    # a failed task apologizes last; it never says farewell (that is for a task done)
+    assert spoken[-1] == "apologize" and "farewell" not in spoken
     assert system.world.snapshot()["visitor_mode"] == "stopped"
     assert_back_at_base(system)
 

@@ -69,8 +69,10 @@ def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner
     assert walked_m(adult, WINDOW) < 1.5  # a few steps to stand side by side at the window
     assert adult.visitor is not None and not _inside_apartment(adult.visitor.x, adult.visitor.y)
     assert child.visitor is not None
-    guided_in = child.landmark == "bed" and _inside_apartment(child.visitor.x, child.visitor.y)
-    assert guided_in or child.landmark != "bed"
+    # the sill hides the bed from 1.1 m eyes outside: the child is guided into the apartment
+    # to see it (Fig. 7b), and walks further than the adult
+    assert child.landmark == "bed" and _inside_apartment(child.visitor.x, child.visitor.y)
+    assert child.guiding and walked_m(child, WINDOW) > walked_m(adult, WINDOW)
     # the paper's request names the bed only: then the child is guided into the apartment
     only_bed = [lm for lm in lab.scenario.landmark_requests("bedroom") if lm.name == "bed"]
     child_bed = lab.plan(

@@ -23,13 +23,10 @@ from svp.models import LandmarkRequest, PlanRequest, PlanResult, Point2, Pose2
 from svp.pictures import ViewRenderer, slice_scores, write_plan_pictures
 from svp.planner import Planner
 from svp.raycast import SceneRaycaster
-from svp.render import egl_status
 from svp.scenario import Scenario, load_scenario
 from svp.visibility import VisibilityGrid
+from tests.svp.egl import needs_egl
 from tests.svp.scenes import box, floor_box, make_scene, sign, wall_with_door
-
-EGL_PROBLEM = egl_status()
-needs_egl = pytest.mark.skipif(EGL_PROBLEM is not None, reason=EGL_PROBLEM or "")
 
 REQUEST = {
     "guide": {"x": 1.0, "y": 1.0},

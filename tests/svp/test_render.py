@@ -27,15 +27,12 @@ from svp.render import (
     RenderUnavailableError,
     SceneArrays,
     build_render_visibility_grid,
-    egl_status,
     face_solid_angles_sr,
 )
 from svp.scenario import FaceLandmarks, load_scenario
 from svp.visibility import BACKENDS, build_visibility_grid
+from tests.svp.egl import needs_egl
 from tests.svp.scenes import box, floor_box, make_scene, sign, wall_with_door
-
-EGL_PROBLEM = egl_status()
-needs_egl = pytest.mark.skipif(EGL_PROBLEM is not None, reason=EGL_PROBLEM or "")
 
 
 def _arrays(occluders: list[trimesh.Trimesh], landmarks: list[trimesh.Trimesh]) -> SceneArrays:

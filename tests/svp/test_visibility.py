@@ -168,9 +168,10 @@ def test_first_hit_group_codes(sign_caster: SceneRaycaster) -> None:
     groups = sign_caster.first_hit_group(eye, dirs)
     assert groups[1:].tolist() == [OTHER_GEOMETRY, NOTHING, OTHER_GEOMETRY]
     # the sign's faces form a group of the sign alone
-    assert sign_caster.members(groups).tolist() == [[True, False], [False, False]] + [
-        [False, False]
-    ] * 2
+    assert (
+        sign_caster.members(groups).tolist()
+        == [[True, False], [False, False]] + [[False, False]] * 2
+    )
 
 
 def test_grid_values_are_the_ray_casters(sign_scene: Scenario, sign_caster: SceneRaycaster) -> None:
