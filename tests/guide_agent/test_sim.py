@@ -95,8 +95,14 @@ def test_robot_drives_a_continuous_path_to_its_goal(
     assert (final["x"], final["y"], final["yaw"]) == pytest.approx((1.4, 2.6, 1.0), abs=1e-6)
     xy = np.array([(s["x"], s["y"]) for s in states])
     steps = np.hypot(*np.diff(xy, axis=0).T)
-    # continuous: no jump longer than what 0.8 m/s covers in a few publication periods
-    assert steps.max() < 0.8 * TEST_TIME_SCALE * 0.3
+    # continuous: between two reports the robot moves no further than its speed allows in the
+    # time between their stamps (world time is wall time x TEST_TIME_SCALE): it drives the
+    # way (about 3 m), it does not jump to the goal
+    timed = [(s["stamp"], s["x"], s["y"]) for s in states]
+    for (t0, x0, y0), (t1, x1, y1) in zip(timed, timed[1:], strict=False):
+        allowed = 0.8 * TEST_TIME_SCALE * (t1 - t0) * 1.2 + 0.05
+        assert math.hypot(x1 - x0, y1 - y0) <= allowed, (t1 - t0, x1 - x0, y1 - y0)
+    assert float(steps.sum()) > 2.5
     assert all(on_grid(hall.navgrid, p) for p in xy)
     moving = [s for s in states if s["status"] == "active"][1:]
     assert moving, "the robot was seen on its way"
