@@ -144,19 +144,6 @@ class FaceLandmarks:
         """bool[F]: the faces of one landmark."""
         return np.asarray(self.group_lut()[self.face_group, landmark])
 
-    def occluder_mask(self) -> np.ndarray:
-        """bool[F]: the faces of no landmark."""
-        return np.asarray(self.face_group < 0)
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        return {"face_group": self.face_group, "groups": self.groups}
-
-    @classmethod
-    def single(cls, face_landmark: np.ndarray, n_landmarks: int) -> FaceLandmarks:
-        """From one owner per face (landmark index or -1): each landmark its own group."""
-        owner = np.asarray(face_landmark, dtype=np.int32)
-        return cls(face_group=owner, groups=np.eye(n_landmarks, dtype=bool))
-
 
 @dataclass
 class Scenario:

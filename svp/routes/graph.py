@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
@@ -49,7 +49,6 @@ class RouteGraph:
     skeleton: np.ndarray  # bool [ny, nx]
     nearest_skeleton: np.ndarray  # int [ny, nx]: flat index of the nearest skeleton cell
     build_s: float = 0.0
-    _node_of_cell: dict[int, int] = field(default_factory=dict)
 
     @property
     def junctions(self) -> list[Place]:
@@ -63,15 +62,6 @@ class RouteGraph:
             if d <= best_d and (best is None or p.degree >= 3 or best.degree < 3):
                 best, best_d = p, d
         return best
-
-    def decisions_between(self, path_xy: np.ndarray, *, radius_m: float) -> int:
-        """How many junctions a walked path passes within ``radius_m`` (each once)."""
-        seen: set[int] = set()
-        pts = np.asarray(path_xy, dtype=float)
-        for p in self.junctions:
-            if len(pts) and float(np.min(np.hypot(*(pts - np.array(p.xy)).T))) <= radius_m:
-                seen.add(p.id)
-        return len(seen)
 
 
 def build_route_graph(
@@ -155,7 +145,6 @@ def build_route_graph(
         skeleton=skel,
         nearest_skeleton=nearest,
         build_s=time.perf_counter() - t0,
-        _node_of_cell={c: i for c, i in node_of.items()},
     )
     log.info(
         "route graph: %d places (%d junctions), %d passages from a %d-cell skeleton in %.3f s",
