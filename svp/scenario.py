@@ -144,6 +144,12 @@ class FaceLandmarks:
         """bool[F]: the faces of one landmark."""
         return np.asarray(self.group_lut()[self.face_group, landmark])
 
+    @classmethod
+    def single(cls, face_landmark: np.ndarray, n_landmarks: int) -> FaceLandmarks:
+        """From one owner per face (landmark index or -1): each landmark its own group."""
+        owner = np.asarray(face_landmark, dtype=np.int32)
+        return cls(face_group=owner, groups=np.eye(n_landmarks, dtype=bool))
+
 
 @dataclass
 class Scenario:
