@@ -26,8 +26,6 @@ from svp.routes.words import Wording, default_wording
 MIN_TURN_DEG = 30.0
 #: Two bends closer than this along the walk are said as one turn (m).
 MIN_LEG_M = 2.0
-#: The first leg goes "towards" the pointed landmark when their bearings differ by less.
-TOWARDS_DEG = 35.0
 #: A landmark this close beside a leg is passed (m), if the leg is at least PASS_LEG_M long.
 PASS_LATERAL_M = 2.5
 PASS_LEG_M = 6.0

@@ -15,6 +15,12 @@ from svp.routes.models import Route, RouteStep
 
 WORDING_DIR = Path(__file__).resolve().parent / "wording"
 
+#: The first leg goes "towards" the pointed landmark when their bearings differ by less (deg).
+TOWARDS_DEG = 35.0
+#: A turn under this is "slight", over SHARP_TURN_DEG "sharp" (deg).
+SLIGHT_TURN_DEG = 60.0
+SHARP_TURN_DEG = 135.0
+
 
 @dataclass(frozen=True)
 class Wording:
@@ -67,7 +73,7 @@ class Wording:
                 if c is not None:
                     to = float(np.arctan2(c[1] - step.at[1], c[0] - step.at[0]))
                     off = (to - step.heading_rad + np.pi) % (2 * np.pi) - np.pi
-                    if abs(np.degrees(off)) <= 35.0:
+                    if abs(np.degrees(off)) <= TOWARDS_DEG:
                         return str(t["straight_towards"]).format(
                             landmark=self._this(step.landmark, pointed),
                             distance=self.distance(step.distance_m),
@@ -81,7 +87,10 @@ class Wording:
             return str(t["straight"]).format(distance=self.distance(step.distance_m))
         if step.action in ("left", "right"):
             deg = float(step.turn_deg or 90.0)
-            how = self.table["turn"]["slight" if deg < 60 else "sharp" if deg > 135 else "normal"]
+            kind = (
+                "slight" if deg < SLIGHT_TURN_DEG else "sharp" if deg > SHARP_TURN_DEG else "normal"
+            )
+            how = self.table["turn"][kind]
             if step.landmark and step.landmark == second:
                 place = self._w("place").format(landmark=self._that(step.landmark))
             elif step.landmark:
