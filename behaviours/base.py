@@ -23,7 +23,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from behaviours.zenoh_io import Bus
-from guide_agent.messages import Phase, TaskResult
+from guide_msgs.messages import Phase, TaskResult
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
 
 if TYPE_CHECKING:

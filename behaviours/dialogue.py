@@ -8,7 +8,7 @@ from collections.abc import Callable, Mapping
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
-from guide_agent.messages import AnswerAct, GuidanceRequest, Utterance, UtteranceAct
+from guide_msgs.messages import AnswerAct, GuidanceRequest, Utterance, UtteranceAct
 from svp.models import Pose2
 from svp.routes.models import Route
 

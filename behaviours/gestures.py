@@ -11,7 +11,7 @@ import uuid
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
-from guide_agent.messages import GestureCancel, PointGesture
+from guide_msgs.messages import GestureCancel, PointGesture
 from svp.errors import ScenarioError
 
 log = logging.getLogger(__name__)

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
-from guide_agent.messages import NavCancel, NavGoal
+from guide_msgs.messages import NavCancel, NavGoal
 from svp.models import Pose2
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from py_trees.common import Status
 
 from behaviours.base import TaskBehaviour, TaskContext
-from guide_agent.messages import GuidanceRequest, HumanState
+from guide_msgs.messages import GuidanceRequest, HumanState
 from svp.models import Pose2
 
 log = logging.getLogger(__name__)

@@ -22,7 +22,7 @@ from py_trees.common import Status
 from behaviours.base import TaskBehaviour, TaskContext
 from behaviours.navigation import navigation_silent
 from behaviours.perception import PERCEPTION_LOST_S, visitor_age_s
-from guide_agent.messages import GuidanceRequest, HumanState, TaskPlan
+from guide_msgs.messages import GuidanceRequest, HumanState, TaskPlan
 from svp.errors import SvpError
 from svp.models import PlanRequest, PlanResult, VisitorModel
 

@@ -11,7 +11,7 @@ from py_trees.common import Status
 
 from behaviours.base import TASK_KEYS, TaskBehaviour, TaskContext
 from behaviours.planning import visitor_model_from
-from guide_agent.messages import GuidanceRequest, Outcome, TaskResult
+from guide_msgs.messages import GuidanceRequest, Outcome, TaskResult
 from svp.models import PlanResult
 from svp.routes.directions import Directions, second_landmark_candidates
 

@@ -22,8 +22,9 @@ from typing import Generic, TypeVar
 import zenoh
 from pydantic import BaseModel
 
-from guide_agent.keys import Keys
-from guide_agent.messages import (
+from guide_agent.transport import decode
+from guide_msgs.keys import Keys
+from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
     HumanState,
@@ -31,7 +32,6 @@ from guide_agent.messages import (
     NavState,
     VisitorAnswer,
 )
-from guide_agent.transport import decode
 
 log = logging.getLogger(__name__)
 

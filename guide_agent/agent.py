@@ -45,11 +45,11 @@ from behaviours.planning import PlanWorkers
 from behaviours.task import Check, RequestQueue
 from behaviours.zenoh_io import Bus
 from guide_agent.health import PeerWatch
-from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys
-from guide_agent.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
 from guide_agent.places import PlaceMatcher
 from guide_agent.transport import DEFAULT_LISTEN, one_line
 from guide_agent.tree import build_tree, render
+from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys
+from guide_msgs.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
 from svp.errors import SvpError
 from svp.models import GuideModel, PlannerParams, PlanRequest
 from svp.scenario import Scenario

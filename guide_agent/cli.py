@@ -66,7 +66,7 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
 
 
 def _schema(_: argparse.Namespace) -> int:
-    from guide_agent import messages
+    from guide_msgs import messages
 
     models: list[type[BaseModel]] = [
         messages.GuidanceRequest,

@@ -31,8 +31,18 @@ import zenoh
 from pydantic import ValidationError
 
 from guide_agent.dialogue import check_answers, format_utterance, wait_for_token
-from guide_agent.keys import AGENT, SIM, Keys
-from guide_agent.messages import (
+from guide_agent.places import PlaceMatcher
+from guide_agent.sim import (
+    LEAF_LISTEN,
+    FollowPolicy,
+    WorldConfig,
+    load_scenario_or_fail,
+    visitor_model,
+    visitor_start,
+)
+from guide_agent.transport import ZenohOptions, free_port, open_session
+from guide_msgs.keys import AGENT, SIM, Keys
+from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
     HumanState,
@@ -46,16 +56,6 @@ from guide_agent.messages import (
     Utterance,
     VisitorAnswer,
 )
-from guide_agent.places import PlaceMatcher
-from guide_agent.sim import (
-    LEAF_LISTEN,
-    FollowPolicy,
-    WorldConfig,
-    load_scenario_or_fail,
-    visitor_model,
-    visitor_start,
-)
-from guide_agent.transport import ZenohOptions, free_port, open_session
 from svp.errors import SvpError
 from svp.models import Point2, VisitorModel
 from svp.scenario import Scenario

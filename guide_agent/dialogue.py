@@ -27,10 +27,10 @@ from typing import Any
 
 import zenoh
 
-from guide_agent.keys import AGENT, DIALOGUE, Keys
-from guide_agent.messages import AnswerAct, GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 from guide_agent.places import PlaceMatch, PlaceMatcher
 from guide_agent.transport import decode, undeclare_all
+from guide_msgs.keys import AGENT, DIALOGUE, Keys
+from guide_msgs.messages import AnswerAct, GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from guide_agent.keys import Keys
+from guide_msgs.keys import Keys
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ in seconds. Every Zenoh callback only queues the raw sample: the world's state i
 one step thread (a small lock only guards the snapshot other threads may read), and a path
 search never runs on a Zenoh thread.
 
-Keys (``guide_agent.keys``): subscribes to nav/goal, nav/cancel, gesture/point, dialogue/say,
+Keys (``guide_msgs.keys``): subscribes to nav/goal, nav/cancel, gesture/point, dialogue/say,
 dialogue/request and task/result; publishes perception/human/{visitor}, nav/state (at
 ``rate_hz``, and at once on every goal change) and gesture/state; holds alive/sim.
 """
@@ -31,8 +31,10 @@ import numpy as np
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from guide_agent.keys import SIM, Keys
-from guide_agent.messages import (
+from guide_agent.places import PlaceMatcher
+from guide_agent.transport import DEFAULT_LISTEN, decode, undeclare_all
+from guide_msgs.keys import SIM, Keys
+from guide_msgs.messages import (
     GestureCancel,
     GestureState,
     GuidanceRequest,
@@ -44,8 +46,6 @@ from guide_agent.messages import (
     TaskResult,
     Utterance,
 )
-from guide_agent.places import PlaceMatcher
-from guide_agent.transport import DEFAULT_LISTEN, decode, undeclare_all
 from svp.errors import SvpError
 from svp.models import Point2
 from svp.navgrid import NavGrid

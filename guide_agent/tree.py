@@ -59,7 +59,6 @@ from behaviours.task import (
     TakeRequest,
     Wait,
 )
-from guide_agent.messages import HumanState
 from guide_agent.tree_routes import (
     destination_pose,
     destination_words,
@@ -71,6 +70,7 @@ from guide_agent.tree_routes import (
     second_point_words,
     walk_allowed,
 )
+from guide_msgs.messages import HumanState
 from svp.models import PlanResult, Pose2
 from svp.routes.models import Route
 

@@ -10,7 +10,7 @@ import math
 
 from behaviours.base import TaskBehaviour
 from behaviours.dialogue import landmark_words
-from guide_agent.messages import GuidanceRequest, HumanState
+from guide_msgs.messages import GuidanceRequest, HumanState
 from svp.errors import ScenarioError, SvpError
 from svp.models import PlanResult, Pose2
 from svp.routes.directions import Directions, anchored, second_landmark_candidates

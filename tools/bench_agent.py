@@ -25,10 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import zenoh  # noqa: E402
 
 from guide_agent.agent import AgentConfig, GuideAgent  # noqa: E402
-from guide_agent.keys import AGENT, Keys  # noqa: E402
-from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from guide_agent.sim import World, WorldConfig  # noqa: E402
 from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
+from guide_msgs.keys import AGENT, Keys  # noqa: E402
+from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from svp.planner import Planner  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402
 

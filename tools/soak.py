@@ -30,9 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import zenoh  # noqa: E402
 
 from guide_agent.dialogue import wait_for_token  # noqa: E402
-from guide_agent.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
-from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
+from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
+from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from svp.errors import SvpError  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402
 

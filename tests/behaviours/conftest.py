@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from guide_agent.keys import Keys
+from guide_msgs.keys import Keys
 from tests.behaviours.support import Desk, FakePeers, Harness, Net, shared_desk
 
 

@@ -22,8 +22,9 @@ from py_trees.common import Status
 
 from behaviours.base import TaskContext
 from behaviours.zenoh_io import Bus
-from guide_agent.keys import Keys
-from guide_agent.messages import (
+from guide_agent.transport import ZenohOptions, decode, free_port, open_session
+from guide_msgs.keys import Keys
+from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
     HumanState,
@@ -35,7 +36,6 @@ from guide_agent.messages import (
     Utterance,
     VisitorAnswer,
 )
-from guide_agent.transport import ZenohOptions, decode, free_port, open_session
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY, desk_scene

@@ -5,7 +5,7 @@ from __future__ import annotations
 from py_trees.common import Status
 
 from behaviours.dialogue import Say, WaitForAnswer
-from guide_agent.messages import AnswerAct
+from guide_msgs.messages import AnswerAct
 from svp.models import Pose2
 from tests.behaviours.support import FakePeers, Harness, answer
 

@@ -12,7 +12,7 @@ from py_trees.common import Status
 
 from behaviours.perception import VisitorToBlackboard
 from behaviours.planning import PlanPlacement, visitor_model_from
-from guide_agent.messages import HumanState
+from guide_msgs.messages import HumanState
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
 from tests.behaviours.support import Desk, FakePeers, Harness
 

@@ -6,7 +6,7 @@ import logging
 
 import pytest
 
-from guide_agent.messages import HumanState, NavState
+from guide_msgs.messages import HumanState, NavState
 from tests.behaviours.support import FakePeers, Harness
 
 BAD_PAYLOADS = [

@@ -19,9 +19,9 @@ from typing import Any
 import pytest
 import zenoh
 
-from guide_agent.keys import Keys
 from guide_agent.sim import LEAF_LISTEN
 from guide_agent.transport import ZenohOptions, free_port, open_session
+from guide_msgs.keys import Keys
 from svp.navgrid import NavGrid
 from svp.scenario import Scenario, load_scenario
 from tests.guide_agent.scenes import make_hall

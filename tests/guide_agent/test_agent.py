@@ -14,9 +14,9 @@ import zenoh
 
 from guide_agent.agent import AgentConfig, GuideAgent
 from guide_agent.dialogue import ScriptedDialogue
-from guide_agent.keys import AGENT, Keys
-from guide_agent.messages import GuidanceRequest, TaskResult
 from guide_agent.sim import World, WorldConfig
+from guide_msgs.keys import AGENT, Keys
+from guide_msgs.messages import GuidanceRequest, TaskResult
 from svp.models import PlanRequest, PlanResult, Point2
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, Net, Recorder, shared_desk

@@ -13,10 +13,10 @@ import pytest
 import zenoh
 
 from guide_agent.dialogue import ScriptedDialogue, format_utterance
-from guide_agent.keys import AGENT, Keys
-from guide_agent.messages import GuidanceRequest, Pose2, TaskResult, Utterance, VisitorAnswer
 from guide_agent.places import PlaceMatcher
 from guide_agent.transport import decode
+from guide_msgs.keys import AGENT, Keys
+from guide_msgs.messages import GuidanceRequest, Pose2, TaskResult, Utterance, VisitorAnswer
 from svp.scenario import DestinationSpec
 from tests.guide_agent.conftest import ZenohNet
 

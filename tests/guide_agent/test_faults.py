@@ -20,8 +20,8 @@ import pytest
 
 from guide_agent.agent import AgentConfig, GuideAgent
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
-from guide_agent.keys import SIM, Keys
 from guide_agent.sim import World, WorldConfig
+from guide_msgs.keys import SIM, Keys
 from svp.models import PlanRequest, PlanResult, Point2
 from svp.planner import Planner
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY

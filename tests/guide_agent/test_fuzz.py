@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
-from guide_agent.messages import (
+from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
     HumanState,

@@ -12,9 +12,9 @@ from functools import partial
 import pytest
 import zenoh
 
-from guide_agent.keys import DIALOGUE, Keys
-from guide_agent.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 from guide_agent.transport import decode
+from guide_msgs.keys import DIALOGUE, Keys
+from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 from tests.behaviours.scenes import BASE_XY
 from tests.behaviours.support import Desk, shared_desk
 from tests.guide_agent.test_agent import System, agent_alive, near

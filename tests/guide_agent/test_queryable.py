@@ -12,7 +12,7 @@ import pytest
 import zenoh
 
 from guide_agent.agent import AgentConfig, GuideAgent
-from guide_agent.keys import AGENT, Keys
+from guide_msgs.keys import AGENT, Keys
 from svp.models import PlanResult
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, Net, shared_desk

@@ -24,10 +24,10 @@ from cryptography.x509.oid import NameOID
 
 from guide_agent.agent import AgentConfig, GuideAgent
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
-from guide_agent.keys import AGENT, Keys
-from guide_agent.messages import GuidanceRequest, VisitorAnswer
 from guide_agent.sim import World, WorldConfig
 from guide_agent.transport import ZenohOptions, open_session
+from guide_msgs.keys import AGENT, Keys
+from guide_msgs.messages import GuidanceRequest, VisitorAnswer
 from svp.models import Point2
 from tests.behaviours.scenes import VISITOR_XY
 from tests.behaviours.support import Desk, Recorder, free_port, shared_desk

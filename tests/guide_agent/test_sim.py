@@ -16,9 +16,9 @@ import pytest
 import zenoh
 
 from guide_agent.dialogue import wait_for_match, wait_for_token
-from guide_agent.keys import SIM, Keys
-from guide_agent.messages import Message, NavCancel, NavGoal, PointGesture, Pose2, Utterance
 from guide_agent.sim import FollowPolicy, Mover, World, WorldConfig, on_grid
+from guide_msgs.keys import SIM, Keys
+from guide_msgs.messages import Message, NavCancel, NavGoal, PointGesture, Pose2, Utterance
 from tests.guide_agent.conftest import TEST_TIME_SCALE, Hall, Recorder, ZenohNet
 
 
@@ -279,7 +279,7 @@ def test_visitor_follows_as_willingly_as_its_policy_says(
 def test_visitor_walks_off_after_farewell_and_a_new_one_steps_up(
     zenoh_net: ZenohNet, keys: Keys, hall: Hall, recorder: Recorder, world_factory
 ) -> None:
-    from guide_agent.messages import GuidanceRequest, TaskResult
+    from guide_msgs.messages import GuidanceRequest, TaskResult
 
     sender, worlds = world_factory
     world = start_world(zenoh_net, keys, hall, worlds)
