@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import threading
 import time
 import uuid
@@ -33,7 +32,6 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FuturesTimeout
 from pathlib import Path
-from types import FrameType
 
 import py_trees
 import zenoh
@@ -46,11 +44,12 @@ from behaviours.task import Check, RequestQueue
 from behaviours.zenoh_io import Bus
 from guide_agent.health import PeerWatch
 from guide_agent.places import PlaceMatcher
+from guide_agent.signals import stop_on_signals
 from guide_agent.transport import DEFAULT_LISTEN, one_line
 from guide_agent.tree import build_tree, render
 from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
-from svp.errors import SvpError
+from svp.errors import SvpError, condense
 from svp.models import GuideModel, PlannerParams, PlanRequest
 from svp.scenario import Scenario
 
@@ -464,9 +463,7 @@ class GuideAgent:
         try:
             request = PlanRequest.model_validate_json(payload.to_bytes())
         except ValidationError as exc:
-            first = exc.errors()[0]
-            loc = ".".join(str(p) for p in first["loc"]) or "payload"
-            why = one_line(f"{loc}: {first['msg']}")
+            why = one_line(condense(exc, where="payload"))
             query.reply_err(f"invalid PlanRequest: {why}")
             log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
             return
@@ -548,7 +545,7 @@ class GuideAgent:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from guide_agent.cli import add_zenoh_arguments
+    from guide_agent.options import add_zenoh_arguments
 
     parser.add_argument("scenario", help="scenario name (mall, lab) or folder")
     parser.add_argument(
@@ -599,16 +596,14 @@ def config_from_args(args: argparse.Namespace) -> AgentConfig:
         )
         return AgentConfig.model_validate(base)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "config"
-        raise ValueError(f"bad agent configuration: {loc}: {first['msg']}") from None
+        raise ValueError(f"bad agent configuration: {condense(exc, where='config')}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     """``guide-agent run SCENARIO``: serve until SIGINT/SIGTERM."""
     import sys
 
-    from guide_agent.cli import zenoh_options
+    from guide_agent.options import zenoh_options
     from guide_agent.transport import open_session
 
     try:
@@ -636,14 +631,7 @@ def run(args: argparse.Namespace) -> int:
             )
             print(agent.tree_text())
         return 0
-    stop = threading.Event()
-
-    def _on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    with open_session(zenoh_options(args)) as session:
+    with stop_on_signals() as stop, open_session(zenoh_options(args)) as session:
         agent = GuideAgent(
             scenario=scenario, session=session, keys=keys, planner=planner, config=config
         )

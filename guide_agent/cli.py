@@ -11,11 +11,8 @@ import importlib
 import json
 import logging
 import sys
-from pathlib import Path
 
 from pydantic import BaseModel
-
-from guide_agent.transport import ZenohOptions
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -24,45 +21,6 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
 }
-
-
-def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_listen: str | None) -> None:
-    """The options every Zenoh command shares (INTERFACES.md)."""
-    g = parser.add_argument_group("zenoh")
-    g.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
-    g.add_argument(
-        "--listen",
-        action="append",
-        default=None,
-        metavar="ENDPOINT",
-        help=f"endpoint to listen on (repeatable; default {default_listen or 'none'})",
-    )
-    g.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="endpoint of a peer or router to connect to (repeatable)",
-    )
-    g.add_argument(
-        "--zenoh-config",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="a json5 Zenoh configuration (endpoint options still apply on top)",
-    )
-    parser.set_defaults(_default_listen=default_listen)
-
-
-def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
-    listen = (
-        args.listen
-        if args.listen is not None
-        else ([args._default_listen] if args._default_listen else [])
-    )
-    return ZenohOptions(
-        listen=tuple(listen), connect=tuple(args.connect), config_file=args.zenoh_config
-    )
 
 
 def _schema(_: argparse.Namespace) -> int:

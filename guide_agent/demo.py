@@ -20,7 +20,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,9 +30,10 @@ import zenoh
 from pydantic import ValidationError
 
 from guide_agent.dialogue import check_answers, format_utterance, wait_for_token
+from guide_agent.options import LEAF_LISTEN
 from guide_agent.places import PlaceMatcher
+from guide_agent.signals import stop_on_signals
 from guide_agent.sim import (
-    LEAF_LISTEN,
     FollowPolicy,
     WorldConfig,
     load_scenario_or_fail,
@@ -56,7 +56,7 @@ from guide_msgs.messages import (
     Utterance,
     VisitorAnswer,
 )
-from svp.errors import SvpError
+from svp.errors import SvpError, condense
 from svp.models import Point2, VisitorModel
 from svp.scenario import Scenario
 
@@ -303,9 +303,7 @@ class Demo:
                 time_scale=a.time_scale,
             )
         except ValidationError as exc:
-            first = exc.errors()[0]
-            loc = ".".join(str(p) for p in first["loc"])
-            raise ValueError(f"--{loc.replace('_', '-')}: {first['msg']}") from None
+            raise ValueError(condense(exc, flag=True)) from None
         eye, speed = visitor_model(scenario, world)
         # what a visitor would type: names, titles and aliases, typos too ("books")
         places = PlaceMatcher.from_scenario(scenario)
@@ -378,7 +376,7 @@ class Demo:
             sim_argv += ["--visitor-start", *(f"{v:g}" for v in a.visitor_start)]
         self.spawn("agent", ["run", str(scenario.root), *scale, *common])
         self.spawn("sim", sim_argv)
-        with _stop_on_signals() as stopped:
+        with stop_on_signals() as stopped:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
             waiting = [AGENT, SIM]
             while waiting:
@@ -460,22 +458,6 @@ class Demo:
                 return
             for line in timeline.feed(key, payload, now=t):
                 self.say(line)
-
-
-class _stop_on_signals:  # noqa: N801  (a context manager used like a function)
-    """SIGINT/SIGTERM set an event: the demo then stops its children and exits 130."""
-
-    def __enter__(self) -> threading.Event:
-        self.event = threading.Event()
-        self._previous = {
-            sig: signal.signal(sig, lambda *_: self.event.set())
-            for sig in (signal.SIGINT, signal.SIGTERM)
-        }
-        return self.event
-
-    def __exit__(self, *_: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

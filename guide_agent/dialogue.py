@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import logging
 import queue
-import signal
 import sys
 import threading
 import time
@@ -435,8 +434,7 @@ def run_interactive(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from guide_agent.cli import add_zenoh_arguments
-    from guide_agent.sim import LEAF_LISTEN
+    from guide_agent.options import LEAF_LISTEN, add_zenoh_arguments
 
     parser.add_argument(
         "scenario",
@@ -487,13 +485,10 @@ def _matcher(scenario: str | None) -> PlaceMatcher | None:
         raise ValueError(str(exc).splitlines()[0]) from None
 
 
-def _raise_keyboard_interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def run(args: argparse.Namespace) -> int:
     """``guide-agent dialogue``: exit 0 when every request succeeded, 1 otherwise."""
-    from guide_agent.sim import StopSignal, connect_options
+    from guide_agent.options import connect_options
+    from guide_agent.signals import sigterm_as_keyboard_interrupt, stop_on_signals
     from guide_agent.transport import open_session
 
     if not args.interactive and not args.destination:
@@ -507,13 +502,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.interactive:
             # SIGTERM ends the keyboard loop as Ctrl-C does, so the session still gets closed
-            previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-            try:
+            with sigterm_as_keyboard_interrupt():
                 return run_interactive(
                     session=session, keys=keys, visitor_id=args.visitor_id, matcher=matcher
                 )
-            finally:
-                signal.signal(signal.SIGTERM, previous)
         dialogue = ScriptedDialogue(
             session=session,
             keys=keys,
@@ -523,7 +515,7 @@ def run(args: argparse.Namespace) -> int:
             on_line=lambda line: print(line, flush=True),
             matcher=matcher,
         )
-        with StopSignal() as stopped:
+        with stop_on_signals() as stopped:
             dialogue.start()
             deadline = time.monotonic() + args.timeout_s
             while not stopped.is_set() and time.monotonic() < deadline:

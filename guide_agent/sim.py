@@ -19,20 +19,20 @@ import argparse
 import logging
 import math
 import queue
-import signal
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from types import FrameType
 from typing import Any, Literal
 
 import numpy as np
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from guide_agent.options import LEAF_LISTEN, connect_options
 from guide_agent.places import PlaceMatcher
-from guide_agent.transport import DEFAULT_LISTEN, decode, undeclare_all
+from guide_agent.signals import stop_on_signals
+from guide_agent.transport import decode, undeclare_all
 from guide_msgs.keys import SIM, Keys
 from guide_msgs.messages import (
     GestureCancel,
@@ -46,7 +46,7 @@ from guide_msgs.messages import (
     TaskResult,
     Utterance,
 )
-from svp.errors import SvpError
+from svp.errors import SvpError, condense
 from svp.models import Point2
 from svp.navgrid import NavGrid
 from svp.scenario import Scenario
@@ -687,43 +687,8 @@ def visitor_model(scenario: Scenario, config: WorldConfig) -> tuple[float, float
     return eye, speed
 
 
-class StopSignal:
-    """SIGINT/SIGTERM set an event instead of raising, so a process can close its session."""
-
-    def __init__(self) -> None:
-        self.event = threading.Event()
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> threading.Event:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handler)
-        return self.event
-
-    def __exit__(self, *_: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def _handler(self, signum: int, _frame: FrameType | None) -> None:
-        log.info("got signal %d: stopping", signum)
-        self.event.set()
-
-
-def connect_options(args: argparse.Namespace) -> Any:
-    """Zenoh options of a process that joins a running agent: connect to the default endpoint
-    when told neither where to listen nor where to connect."""
-    from guide_agent.cli import zenoh_options
-
-    options = zenoh_options(args)
-    if not options.connect and args.listen is None and args.zenoh_config is None:
-        options = type(options)(
-            listen=options.listen, connect=(DEFAULT_LISTEN,), config_file=options.config_file
-        )
-    return options
-
-
 #: Peers that only connect still listen on an ephemeral loopback port, so that peers meeting
 #: through one listener connect to each other directly (Zenoh peers do not route for others).
-LEAF_LISTEN = "tcp/127.0.0.1:0"
 
 
 def _point(values: list[float] | None) -> Point2 | None:
@@ -731,7 +696,7 @@ def _point(values: list[float] | None) -> Point2 | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from guide_agent.cli import add_zenoh_arguments
+    from guide_agent.options import add_zenoh_arguments
 
     parser.add_argument("scenario", help="a built-in scenario name (mall, lab) or a folder")
     parser.add_argument(
@@ -806,9 +771,7 @@ def config_from_args(args: argparse.Namespace) -> WorldConfig:
             resolution_m=args.resolution_m,
         )
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise ValueError(f"--{loc.replace('_', '-')}: {first['msg']}") from None
+        raise ValueError(condense(exc, flag=True)) from None
 
 
 def load_scenario_or_fail(name: str) -> Scenario:
@@ -835,7 +798,7 @@ def run(args: argparse.Namespace) -> int:
     session = open_session(connect_options(args))
     try:
         world = World(scenario=scenario, session=session, keys=keys, config=config, navgrid=navgrid)
-        with StopSignal() as stopped:
+        with stop_on_signals() as stopped:
             world.start()
             try:
                 stopped.wait()

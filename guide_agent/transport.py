@@ -13,6 +13,8 @@ from typing import Any, TypeVar
 import zenoh
 from pydantic import BaseModel, ValidationError
 
+from svp.errors import condense
+
 log = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -77,13 +79,11 @@ def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
     try:
         return model.model_validate_json(payload)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "payload"
         log.warning(
             "dropped malformed %s on %s: %s",
             model.__name__,
             one_line(key),
-            one_line(f"{loc}: {first['msg']}"),
+            one_line(condense(exc, where="payload")),
         )
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         log.warning(

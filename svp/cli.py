@@ -99,13 +99,14 @@ def _read_request(source: str) -> PlanRequest:
     try:
         return PlanRequest.model_validate_json(text)
     except ValidationError as exc:
-        from svp.planner import condense
+        from svp.errors import condense
 
         raise _BadInputError(f"request {source}: {condense(exc)}") from None
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from svp.planner import Planner, condense
+    from svp.errors import condense
+    from svp.planner import Planner
 
     convenience = (args.destination, args.guide, args.visitor)
     if args.request is not None and any(v is not None for v in convenience):

@@ -50,7 +50,7 @@ from pydantic import ValidationError
 
 from svp.bodies import Cylinders
 from svp.cost import triangle_angles
-from svp.errors import RequestError, SvpError
+from svp.errors import RequestError, SvpError, condense
 from svp.models import VISIBILITY_UNIT_SR, PlannerParams, PlanRequest, PlanResult
 from svp.navgrid import NavGrid
 from svp.raycast import SceneRaycaster
@@ -1685,9 +1685,7 @@ def _read_request(source: str) -> PlanRequest:
     try:
         return PlanRequest.model_validate_json(text)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"]) or "request"
-        raise RequestError(f"request {source}: {loc}: {first['msg']}") from exc
+        raise RequestError(f"request {source}: {condense(exc, where='request')}") from exc
 
 
 def _slice_file_name(landmark: str, eye_height_m: float) -> str:

@@ -21,7 +21,7 @@ from scipy.ndimage import binary_dilation
 from svp.cache import MIN_SCORE, Grids, load_or_build_grids
 from svp.constraints import elevation_rad, interaction_distance_ok, visitor_threshold
 from svp.cost import CostWeights, eq1_cost
-from svp.errors import RequestError, ScenarioError
+from svp.errors import RequestError, ScenarioError, condense
 from svp.measure import Remeasurer
 from svp.models import (
     GuideModel,
@@ -56,15 +56,6 @@ from svp.search import (
 )
 
 log = logging.getLogger(__name__)
-
-
-def condense(exc: ValidationError) -> str:
-    """A pydantic error as one line: the first problem, where it is, and how many more."""
-    errors = exc.errors()
-    first = errors[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "input"
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"{loc}: {first['msg']}{more}"
 
 
 class Planner:

@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from svp.errors import ScenarioError
+from svp.errors import ScenarioError, condense
 from svp.models import LandmarkRequest, Point2
 
 log = logging.getLogger(__name__)
@@ -346,9 +346,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{toml_path}: {exc}") from exc
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise ScenarioError(f"{toml_path}: {loc}: {first['msg']}") from exc
+        raise ScenarioError(f"{toml_path}: {condense(exc, where='scenario')}") from exc
     mesh_path = root / spec.mesh
     if not mesh_path.is_file():
         raise ScenarioError(f"{toml_path}: mesh file {spec.mesh!r} not found")

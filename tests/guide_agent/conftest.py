@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 import zenoh
 
-from guide_agent.sim import LEAF_LISTEN
+from guide_agent.options import LEAF_LISTEN
 from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import Keys
 from svp.navgrid import NavGrid
