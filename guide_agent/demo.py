@@ -438,7 +438,7 @@ class Demo:
         """Pictures of every plan the agent made (top-down plan, both agents' views)."""
         if self.args.no_pictures or not plans:
             return
-        from svp.pictures import write_plan_pictures
+        from svp.pictures.write import write_plan_pictures
 
         root = self.args.pictures_dir or Path(tempfile.mkdtemp(prefix="guide-demo-pictures-"))
         for i, plan in enumerate(plans, start=1):

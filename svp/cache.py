@@ -46,6 +46,9 @@ MIN_SCORE = 0.05
 
 #: Backends living in their own module, imported only when asked for.
 _LAZY_BACKENDS = {"render": "svp.render"}
+#: Modules beyond its own whose code decides a backend's grids (render: the GL context and
+#: pinhole camera it shares with the pictures; never the picture modules themselves).
+_BACKEND_HELPERS: dict[str, tuple[str, ...]] = {"render": ("svp.offscreen",)}
 
 
 def default_cache_dir() -> Path:
@@ -84,6 +87,7 @@ def grid_code_version(backend: str) -> str:
     modules = list(_GRID_MODULES)
     if backend in _LAZY_BACKENDS:
         modules.append(_LAZY_BACKENDS[backend])
+    modules += _BACKEND_HELPERS.get(backend, ())
     h = hashlib.sha256()
     for name in modules:
         spec = importlib.util.find_spec(name)

@@ -1,7 +1,8 @@
 """svp: precompute a scenario's grids, plan a placement, print the JSON Schemas, render.
 
 Bad input (unknown scenario, malformed JSON, an invalid field, an unknown landmark, a position
-off the map) exits with status 2 and one line on stderr, never a traceback.
+off the map) exits with status 2 and one line on stderr, never a traceback. ``svp render``
+imports the pictures (:mod:`svp.pictures`, matplotlib) only when it is the command asked for.
 """
 
 from __future__ import annotations
@@ -10,10 +11,10 @@ import argparse
 import importlib
 import json
 import logging
+import math
 import sys
 import time
 from pathlib import Path
-from types import ModuleType
 from typing import NoReturn
 
 from pydantic import ValidationError
@@ -91,7 +92,8 @@ def _precompute(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_request(source: str) -> PlanRequest:
+def _read_request(source: str, *, where: str = "input") -> PlanRequest:
+    """The PlanRequest in a file ('-': stdin); ``where`` names a top-level validation error."""
     try:
         text = sys.stdin.read() if source == "-" else Path(source).read_text()
     except OSError as exc:
@@ -101,7 +103,7 @@ def _read_request(source: str) -> PlanRequest:
     except ValidationError as exc:
         from svp.errors import condense
 
-        raise _BadInputError(f"request {source}: {condense(exc)}") from None
+        raise _BadInputError(f"request {source}: {condense(exc, where=where)}") from None
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -147,12 +149,120 @@ def _schema(_: argparse.Namespace) -> int:
     return 0
 
 
+def _add_render_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``svp render``."""
+    parser.add_argument("scenario", help="built-in scenario name or scenario folder")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument(
+        "--request",
+        metavar="FILE",
+        help="a PlanRequest JSON file ('-' for stdin): plan it, draw the plan",
+    )
+    what.add_argument(
+        "--slice", metavar="LANDMARK", help="draw this landmark's visibility grid at --eye-height-m"
+    )
+    parser.add_argument(
+        "--eye-height-m",
+        type=float,
+        default=None,
+        help="eye height of the slice (m); default: the grid's middle layer",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="folder to write the PNGs into (created if needed)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("ray", "render"),
+        default="ray",
+        help="visibility backend of the grids (default ray)",
+    )
+    parser.add_argument("--cache-dir", type=Path, default=None, help="grid cache folder")
+
+
+def _render(args: argparse.Namespace) -> int:
+    """``svp render``: write the pictures and print their paths; bad input exits 2."""
+    try:
+        paths = _render_pictures(args)
+    except (_BadInputError, SvpError, ValueError, OSError) as exc:
+        print(f"svp render: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _render_pictures(args: argparse.Namespace) -> list[Path]:
+    from svp.errors import RequestError
+    from svp.pictures.slice import slice_file_name, write_slice_picture
+    from svp.pictures.write import write_plan_pictures
+    from svp.planner import Planner
+    from svp.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise RequestError(f"--out {out} exists and is not a folder")
+    planner = Planner(scenario, cache_dir=args.cache_dir, backend=args.backend, progress=True)
+    if args.slice is not None:
+        scenario.landmark(args.slice)  # unknown landmark: one clear line
+        grids = planner.grids()
+        heights = [float(h) for h in grids.visibility.eye_heights_m]
+        h = (
+            float(args.eye_height_m)
+            if args.eye_height_m is not None
+            else heights[len(heights) // 2]
+        )
+        if not (math.isfinite(h) and h > 0):
+            raise RequestError(f"--eye-height-m must be a positive number, not {h}")
+        out.mkdir(parents=True, exist_ok=True)
+        return [
+            write_slice_picture(
+                out / slice_file_name(args.slice, h),
+                scenario=scenario,
+                navgrid=grids.navgrid,
+                visgrid=grids.visibility,
+                landmark=args.slice,
+                eye_height_m=h,
+            )
+        ]
+    if args.eye_height_m is not None:
+        raise RequestError("--eye-height-m goes with --slice")
+    request = _read_request(args.request, where="request")
+    result = planner.plan(request)
+    navgrid = planner.grids(planner.resolution_for(request.params)).navgrid
+    return write_plan_pictures(scenario, request, result, out, navgrid=navgrid)
+
+
+#: The package and modules ``svp render`` needs beyond the planner (matplotlib; pyrender is
+#: imported when a view is rendered).
+_PICTURE_MODULES = ("svp.pictures", "svp.pictures.slice", "svp.pictures.write")
+
+
+def _pictures_problem() -> str | None:
+    """Why the picture modules cannot be imported here, in one line (None: they can)."""
+    for name in _PICTURE_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:  # a missing or broken optional module: one line, exit 2
+            return f"cannot import svp.pictures ({type(exc).__name__}: {exc})"
+    return None
+
+
 def _render_unavailable(args: argparse.Namespace) -> int:
     raise _BadInputError(f"render is not available: {args._render_error}")
 
 
-def build_parser(pictures: ModuleType | None = None, render_error: str = "") -> _Parser:
-    """The argument parser; ``pictures`` is svp.pictures once the render command is asked for."""
+def build_parser(render_error: str | None = None) -> _Parser:
+    """The argument parser; ``render_error`` says why ``svp render`` cannot run here (its
+    options are then not parsed, so the reason is what the user reads)."""
     parser = _Parser(prog="svp", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -189,12 +299,12 @@ def build_parser(pictures: ModuleType | None = None, render_error: str = "") -> 
     p.set_defaults(_run=_schema)
 
     p = sub.add_parser("render", help="draw pictures of a scenario, its grids and plans")
-    if pictures is not None:
-        pictures.add_arguments(p)
-        p.set_defaults(_run=pictures.run)
+    if render_error is None:
+        _add_render_arguments(p)
+        p.set_defaults(_run=_render)
     else:
         p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-        p.set_defaults(_run=_render_unavailable, _render_error=render_error or "not requested")
+        p.set_defaults(_run=_render_unavailable, _render_error=render_error)
     return parser
 
 
@@ -213,15 +323,9 @@ def _fail(command: str, message: str, status: int) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    pictures: ModuleType | None = None
-    render_error = ""
-    if _command_of(argv) == "render":
-        try:
-            pictures = importlib.import_module("svp.pictures")
-        except Exception as exc:  # a missing or broken optional module: one line, exit 2
-            render_error = f"cannot import svp.pictures ({type(exc).__name__}: {exc})"
+    render_error = _pictures_problem() if _command_of(argv) == "render" else None
     try:
-        args = build_parser(pictures, render_error).parse_args(argv)
+        args = build_parser(render_error).parse_args(argv)
     except SystemExit as exc:  # usage errors (one line, see _Parser) and --help
         return exc.code if isinstance(exc.code, int) else 2
     level = (

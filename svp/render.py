@@ -13,8 +13,8 @@ cannot reach ``min_score``). A landmark that covers few pixels of a face is meas
 magnified tile of that face (its pixels are still cube-map pixels, only smaller), so a distant
 sign near the visibility threshold is counted over hundreds of pixels rather than a few dozen.
 
-One OpenGL context serves the whole process (pyrender's EGL teardown would break any other),
-shared under a lock and released after each render so any thread may render next.
+The OpenGL context, the pinhole camera and the EGL hint are :mod:`svp.offscreen`'s, shared with
+the pictures' perspective views.
 
 Importing this module registers the backend as ``svp.visibility.BACKENDS["render"]``; the grid
 it returns has the same format as the ray backend's, so the planner cannot tell them apart.
@@ -25,39 +25,24 @@ from __future__ import annotations
 import logging
 import math
 import multiprocessing
-import os
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from functools import lru_cache
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from svp.errors import SvpError
 from svp.models import VISIBILITY_UNIT_SR
 from svp.navgrid import NavGrid
+from svp.offscreen import camera_pose, focal_px, import_pyrender, render_scene, require_egl, zfar_m
 from svp.scenario import FaceLandmarks, Scenario
 from svp.visibility import BACKENDS, VisibilityGrid
 
 log = logging.getLogger(__name__)
-
-#: Debian packages that give pyrender an EGL context on the CPU (Mesa llvmpipe).
-EGL_PACKAGES: tuple[str, ...] = (
-    "libegl1",
-    "libegl-mesa0",
-    "libgl1-mesa-dri",
-    "libgbm1",
-    "libopengl0",
-    "libgl1",
-)
-EGL_HINT = "render backend needs EGL: apt-get install " + " ".join(EGL_PACKAGES)
 
 #: Pixels along each edge of a cube-map face: the paper's 256 per 90°. On the mall, against
 #: 16384 rays, with the magnified tiles below: median error 0.5 %, 95th percentile 2.5 %
@@ -89,84 +74,6 @@ CUBE_FACES: tuple[tuple[tuple[float, float, float], tuple[float, float, float]],
 FACE_HALF_DIAGONAL_RAD = math.atan(math.sqrt(2.0))
 
 
-class RenderUnavailableError(SvpError, RuntimeError):
-    """No OpenGL context can be made here (EGL missing): the ray backend still works."""
-
-
-def import_pyrender() -> ModuleType:
-    """Import pyrender headless: EGL platform and the numpy 2 shim must precede the import."""
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    if not hasattr(np, "infty"):
-        np.infty = np.inf  # type: ignore[attr-defined]  # pyrender/mesh.py uses the removed name
-    try:
-        import pyrender
-    except Exception as exc:  # ImportError, OSError, OpenGL errors: all mean "no EGL here"
-        raise RenderUnavailableError(f"{EGL_HINT} ({type(exc).__name__}: {exc})") from exc
-    return pyrender
-
-
-_GL_LOCK = threading.Lock()
-_shared_offscreen: Any = None
-
-
-def _offscreen() -> Any:
-    """The process's one OffscreenRenderer (call with ``_GL_LOCK`` held).
-
-    One context per process: pyrender's EGL ``delete()`` terminates the display that every
-    context shares, so a second renderer would break the first one's.
-    """
-    global _shared_offscreen
-    if _shared_offscreen is None:
-        pyrender = import_pyrender()
-        try:
-            _shared_offscreen = pyrender.OffscreenRenderer(8, 8)
-        except Exception as exc:
-            raise RenderUnavailableError(f"{EGL_HINT} ({type(exc).__name__}: {exc})") from exc
-    return _shared_offscreen
-
-
-def _release_context(renderer: Any) -> None:
-    """Make the context current nowhere, so the next render may come from another thread."""
-    platform = getattr(renderer, "_platform", None)
-    display = getattr(platform, "_egl_display", None)
-    if display is None:
-        return
-    from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
-
-    eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
-
-
-def render_scene(
-    scene: Any, *, width_px: int, height_px: int, flags: int, seg_node_map: Any = None
-) -> np.ndarray:
-    """Colour image uint8[h, w, 3] of a pyrender scene on the shared offscreen context."""
-    with _GL_LOCK:
-        renderer = _offscreen()
-        renderer.viewport_width = width_px
-        renderer.viewport_height = height_px
-        try:
-            colour, _depth = renderer.render(scene, flags=flags, seg_node_map=seg_node_map)
-        finally:
-            _release_context(renderer)
-    return np.asarray(colour)
-
-
-def require_egl() -> None:
-    """Raise :class:`RenderUnavailableError` (one line) unless an offscreen context works."""
-    with _GL_LOCK:
-        _release_context(_offscreen())
-
-
-@lru_cache(maxsize=1)
-def egl_status() -> str | None:
-    """None when an offscreen context works here, else the reason it does not (for test skips)."""
-    try:
-        require_egl()
-    except RenderUnavailableError as exc:
-        return str(exc)
-    return None
-
-
 def face_solid_angles_sr(face_px: int) -> np.ndarray:
     """Exact solid angle of each pixel of a 90° cube-map face (FACTS.md), float64[px, px].
 
@@ -175,25 +82,6 @@ def face_solid_angles_sr(face_px: int) -> np.ndarray:
     """
     edges = np.linspace(-1.0, 1.0, face_px + 1)
     return pixel_solid_angles_sr(edges, edges)
-
-
-def camera_pose(eye: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """4x4 pose of a pyrender camera (looks down its -z, y up) at ``eye`` facing ``forward``."""
-    f = np.asarray(forward, dtype=float)
-    f = f / np.linalg.norm(f)
-    right = np.cross(f, up)
-    if np.linalg.norm(right) < 1e-9:  # looking straight up or down: any right will do
-        right = np.cross(f, np.array([1.0, 0.0, 0.0]))
-        if np.linalg.norm(right) < 1e-9:
-            right = np.cross(f, np.array([0.0, 1.0, 0.0]))
-    right = right / np.linalg.norm(right)
-    true_up = np.cross(right, f)
-    pose = np.eye(4)
-    pose[:3, 0] = right
-    pose[:3, 1] = true_up
-    pose[:3, 2] = -f
-    pose[:3, 3] = eye
-    return pose
 
 
 def bounding_spheres(
@@ -324,7 +212,6 @@ class SegmentationRenderer:
         self.code_members = np.concatenate(
             [np.zeros((1, self.n_landmarks), dtype=bool), np.asarray(arrays.groups, dtype=bool)]
         )
-        extent = float(np.ptp(arrays.vertices, axis=0).max()) if len(arrays.vertices) else 1.0
         self._arrays = arrays
         self._scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._seg_map: dict[Any, tuple[int, int, int]] = {}
@@ -341,11 +228,11 @@ class SegmentationRenderer:
         # per landmark: {its groups' nodes: one colour, the rest merged: occluder}, on demand
         self._solo_maps: dict[int, dict[Any, tuple[int, int, int]]] = {}
         self._solo_faces = 0
-        focal_px = (height_px / 2.0) / math.tan(yfov_rad / 2.0)
+        f = focal_px(height_px, yfov_rad)
         #: (fx, fy, cx, cy) of the whole view; a tile of it is rendered with other ones
-        self.intrinsics = (focal_px, focal_px, width_px / 2.0, height_px / 2.0)
+        self.intrinsics = (f, f, width_px / 2.0, height_px / 2.0)
         self._camera = pyrender.IntrinsicsCamera(
-            *self.intrinsics, znear=znear_m, zfar=max(10.0, 4.0 * extent)
+            *self.intrinsics, znear=znear_m, zfar=zfar_m(arrays.vertices)
         )
         self._camera_node = self._scene.add(self._camera, pose=np.eye(4))
         self._flags = pyrender.RenderFlags.SEG | pyrender.RenderFlags.SKIP_CULL_FACES

@@ -29,14 +29,9 @@ sys.path.insert(0, str(ROOT))
 from svp.errors import SvpError  # noqa: E402
 from svp.models import VISIBILITY_UNIT_SR  # noqa: E402
 from svp.navgrid import NavGrid, build_navgrid  # noqa: E402
+from svp.offscreen import RenderUnavailableError, egl_status  # noqa: E402
 from svp.raycast import SceneRaycaster  # noqa: E402
-from svp.render import (  # noqa: E402
-    REFINE_BELOW_PX,
-    CubeMapRenderer,
-    RenderUnavailableError,
-    SceneArrays,
-    egl_status,
-)
+from svp.render import REFINE_BELOW_PX, CubeMapRenderer, SceneArrays  # noqa: E402
 from svp.scenario import Scenario, load_scenario  # noqa: E402
 from svp.visibility import landmark_reach_m  # noqa: E402
 

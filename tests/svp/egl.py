@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from svp.render import egl_status
+from svp.offscreen import egl_status
 
 EGL_PROBLEM = egl_status()
 REQUIRED = os.environ.get("SVP_REQUIRE_EGL", "") not in ("", "0")

@@ -16,11 +16,37 @@ from matplotlib import colors as mcolors
 from matplotlib import image as mimage
 from matplotlib.figure import Figure
 
-from svp import pictures, render
+from svp import offscreen
 from svp.cli import main as svp_main
 from svp.errors import RequestError
-from svp.models import LandmarkRequest, PlanRequest, PlanResult, Point2, Pose2
-from svp.pictures import ViewRenderer, slice_scores, write_plan_pictures
+from svp.models import VISIBILITY_UNIT_SR, LandmarkRequest, PlanRequest, PlanResult, Point2, Pose2
+from svp.pictures.labels import Label, _area, finish_with_labels
+from svp.pictures.maps import GUIDE_COLOUR, POINTED_COLOUR, ROUTE_COLOUR, VISITOR_COLOUR
+from svp.pictures.plan import draw_plan, write_plan_picture
+from svp.pictures.route import (
+    ROUTE_CAPTION_GID,
+    ROUTE_GID,
+    ROUTE_STEP_GID,
+    DirectionsService,
+    plan_route,
+    scenario_destination,
+)
+from svp.pictures.slice import slice_scores
+from svp.pictures.triangle import pointing_triangle_angles
+from svp.pictures.views import (
+    FLOOR_RGBA,
+    LANDMARK_PALETTE,
+    OUTLINE_COLOUR,
+    WALL_RGBA,
+    Body,
+    View,
+    ViewRenderer,
+    _role_colours,
+    _score_text,
+    plan_views,
+    view_solid_angle_sr,
+)
+from svp.pictures.write import write_plan_pictures
 from svp.planner import Planner
 from svp.raycast import SceneRaycaster
 from svp.scenario import Scenario, load_scenario
@@ -99,13 +125,13 @@ def test_svp_render_draws_the_plan_and_both_agents_views(
         assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     plan = mimage.imread(printed[0])
-    assert _pixels_like(plan, pictures.POINTED_COLOUR).sum() > 200  # pointed landmark, triangle
-    assert _pixels_like(plan, pictures.GUIDE_COLOUR).sum() > 200  # guide path and markers
-    assert _pixels_like(plan, pictures.VISITOR_COLOUR).sum() > 200
+    assert _pixels_like(plan, POINTED_COLOUR).sum() > 200  # pointed landmark, triangle
+    assert _pixels_like(plan, GUIDE_COLOUR).sum() > 200  # guide path and markers
+    assert _pixels_like(plan, VISITOR_COLOUR).sum() > 200
 
     for views in printed[1:]:
         img = mimage.imread(views)
-        outline = _pixels_like(img, pictures.OUTLINE_COLOUR, tol=0.1)
+        outline = _pixels_like(img, OUTLINE_COLOUR, tol=0.1)
         half = img.shape[1] // 2
         # both the initial and the planned view show the landmark outlined
         assert outline[:, :half].sum() > 150 and outline[:, half:].sum() > 150
@@ -170,11 +196,11 @@ def test_slice_scores_interpolate_between_layers_and_refuse_outside() -> None:
         backend="ray",
     )
     scores, how = slice_scores(grid, "sign", 1.25)
-    assert scores[0, 0] * pictures.VISIBILITY_UNIT_SR == pytest.approx(0.015, rel=1e-6)
+    assert scores[0, 0] * VISIBILITY_UNIT_SR == pytest.approx(0.015, rel=1e-6)
     assert scores[0, 1] == 0.0
     assert "between the 1 and 2 m layers" in how
     exact, _ = slice_scores(grid, "sign", 2.0)
-    assert exact[0, 0] * pictures.VISIBILITY_UNIT_SR == pytest.approx(0.03, rel=1e-6)
+    assert exact[0, 0] * VISIBILITY_UNIT_SR == pytest.approx(0.03, rel=1e-6)
     with pytest.raises(RequestError, match="outside the grid's layers"):
         slice_scores(grid, "sign", 2.5)
     with pytest.raises(RequestError, match="unknown landmark"):
@@ -230,7 +256,7 @@ def test_without_egl_the_plan_is_drawn_and_the_views_say_why(
     navgrid = Planner(scenario, cache_dir=scene[1]).grids().navgrid
     request, result = _no_solution(scenario)
     monkeypatch.setitem(sys.modules, "pyrender", None)  # as on a machine without EGL
-    monkeypatch.setattr(render, "_shared_offscreen", None)
+    monkeypatch.setattr(offscreen, "_shared_offscreen", None)
     with caplog.at_level(logging.WARNING, logger="svp.pictures"):
         written = write_plan_pictures(scenario, request, result, tmp_path, navgrid=navgrid)
     assert written == [tmp_path / "plan.png"] and written[0].stat().st_size > 10_000
@@ -273,9 +299,9 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
     return load_scenario(root)
 
 
-def _robot(**kw: float) -> pictures.Body:
+def _robot(**kw: float) -> Body:
     args = {"radius_m": 0.3, "eye_height_m": 1.25, "head_clearance_m": 0.15, **kw}
-    return pictures.Body(x=ROBOT_XY[0], y=ROBOT_XY[1], rgba=(0.12, 0.37, 0.75, 1.0), **args)
+    return Body(x=ROBOT_XY[0], y=ROBOT_XY[1], rgba=(0.12, 0.37, 0.75, 1.0), **args)
 
 
 def _rectangle_sr(depth: float, y: tuple[float, float], z: tuple[float, float]) -> float:
@@ -323,14 +349,14 @@ def test_the_robot_s_cylinder_hides_what_is_behind_it_in_the_view_and_its_score(
     z = (BENCH_Z[0] - VISITOR_EYE[2], BENCH_Z[1] - VISITOR_EYE[2])
     full = _rectangle_sr(depth, (-BENCH_HALF_WIDTH, BENCH_HALF_WIDTH), z)
     shadow = _rectangle_sr(depth, (-strip, strip), z)
-    body_view = pictures.View(title="v", eye=VISITOR_EYE, bodies=(_robot(),), threshold=0.5)
-    free_view = pictures.View(title="v", eye=VISITOR_EYE, bodies=())
-    seen = pictures.view_solid_angle_sr(caster, body_view, 0, floor_z=0.0, rays=4096)
-    alone = pictures.view_solid_angle_sr(caster, free_view, 0, floor_z=0.0, rays=4096)
+    body_view = View(title="v", eye=VISITOR_EYE, bodies=(_robot(),), threshold=0.5)
+    free_view = View(title="v", eye=VISITOR_EYE, bodies=())
+    seen = view_solid_angle_sr(caster, body_view, 0, floor_z=0.0, rays=4096)
+    alone = view_solid_angle_sr(caster, free_view, 0, floor_z=0.0, rays=4096)
     assert alone == pytest.approx(full, rel=0.02)
     assert seen == pytest.approx(full - shadow, rel=0.03)
-    text = pictures._score_text(seen, body_view, "robot")
-    assert text.startswith(f"visibility {seen / pictures.VISIBILITY_UNIT_SR:.2f} ")
+    text = _score_text(seen, body_view, "robot")
+    assert text.startswith(f"visibility {seen / VISIBILITY_UNIT_SR:.2f} ")
     assert "robot's body as occluder" in text and "needs ≥ 0.50" in text
     # a robot short enough for the line of sight to pass over its head hides nothing
     _, over, _ = views.render(
@@ -350,16 +376,16 @@ def test_the_planned_views_print_the_scores_the_planner_measured(
     request = PlanRequest.model_validate(REQUEST)
     result = planner.plan(request)
     assert result.status == "ok", result.reason
-    visitor_views, guide_views = pictures._views(scenario, request, result)
+    visitor_views, guide_views = plan_views(scenario, request, result)
     caster = SceneRaycaster(scenario)
     index = scenario.landmark(result.landmark or "").index
     rays = request.params.verification_rays
     for view, term in ((visitor_views[-1], "visitor_score"), (guide_views[-1], "guide_score")):
         (body,) = view.bodies
         assert body.height_m == pytest.approx(body.eye_height_m + request.params.head_clearance_m)
-        sr = pictures.view_solid_angle_sr(caster, view, index, floor_z=0.0, rays=rays)
+        sr = view_solid_angle_sr(caster, view, index, floor_z=0.0, rays=rays)
         if term in result.cost_terms:
-            assert sr / pictures.VISIBILITY_UNIT_SR == pytest.approx(
+            assert sr / VISIBILITY_UNIT_SR == pytest.approx(
                 result.cost_terms[term], rel=1e-3, abs=1e-3
             )
     assert visitor_views[-1].bodies[0].radius_m == request.guide_model.body_radius_m
@@ -413,9 +439,9 @@ def test_plan_draws_the_triangle_s_angles_summing_to_180(
     request, result = _placed(guide, visitor)
     fig = Figure(figsize=(9, 7), dpi=100)
     ax = fig.add_subplot(1, 1, 1)
-    labels = pictures.draw_plan(ax, scenario=scenario, navgrid=None, request=request, result=result)
+    labels = draw_plan(ax, scenario=scenario, navgrid=None, request=request, result=result)
     assert labels[0].text == "sign_a"  # the pointed landmark's label is still placed first
-    pictures._finish_with_labels(fig, [(ax, labels)])
+    finish_with_labels(fig, [(ax, labels)])
     texts = _angle_texts(fig)
     assert sorted(texts) == ["a1", "a2", "a3"]
     values: dict[str, int] = {}
@@ -441,24 +467,22 @@ def test_plan_draws_the_triangle_s_angles_summing_to_180(
     boxes = [t.get_window_extent(renderer) for t in ax.texts if t.get_text()]
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
-            assert pictures._area(a, b) == 0.0
+            assert _area(a, b) == 0.0
 
 
 def test_the_a2_window_follows_the_params(scene: tuple[Path, Path]) -> None:
     scenario = load_scenario(scene[0])
-    off = pictures.pointing_triangle_angles(
-        scenario, *_placed((7.0, 3.0), (7.0, 2.2), side_by_side=False)
-    )
+    off = pointing_triangle_angles(scenario, *_placed((7.0, 3.0), (7.0, 2.2), side_by_side=False))
     assert off is not None and off.window_deg is None and off.a2_in_window is None
     assert off.texts()[1] == f"a2 {off.shown_deg[1]}°"
-    wide = pictures.pointing_triangle_angles(
+    wide = pointing_triangle_angles(
         scenario,
         *_placed((7.0, 3.0), (7.0, 2.2), side_by_side_tolerance_rad=math.radians(60.0)),
     )
     assert wide is not None and wide.a2_in_window
     assert "(in window 80±60°)" in wide.texts()[1]
     # the title repeats them, and a plan without a placement has none
-    assert pictures.pointing_triangle_angles(scenario, *_no_solution(scenario)) is None
+    assert pointing_triangle_angles(scenario, *_no_solution(scenario)) is None
 
 
 def test_a_node_of_several_landmarks_takes_the_first_one_s_colour(tmp_path: Path) -> None:
@@ -472,11 +496,11 @@ def test_a_node_of_several_landmarks_takes_the_first_one_s_colour(tmp_path: Path
         ],
         landmarks={"door_2": ["Door2"], "doors": ["Door?"], "door_1": ["Door1"]},
     )
-    colours = pictures._role_colours(load_scenario(root))
-    palette = [mcolors.to_rgba(c) for c in pictures.LANDMARK_PALETTE]
+    colours = _role_colours(load_scenario(root))
+    palette = [mcolors.to_rgba(c) for c in LANDMARK_PALETTE]
     assert colours["Door2"] == palette[0]  # door_2 and doors: door_2 comes first
     assert colours["Door1"] == palette[1]  # doors and door_1: doors comes first
-    assert colours["Wall"] == pictures.WALL_RGBA and colours["Floor"] == pictures.FLOOR_RGBA
+    assert colours["Wall"] == WALL_RGBA and colours["Floor"] == FLOOR_RGBA
 
 
 # --- the route directions the visitor is given ----------------------------------------------
@@ -507,13 +531,11 @@ def _by_gid(fig: Figure, gid: str) -> list[Any]:
 
 def _drawn_plan(
     scenario: Scenario, navgrid: Any, request: PlanRequest, result: PlanResult
-) -> tuple[Figure, Any, list[pictures.Label]]:
+) -> tuple[Figure, Any, list[Label]]:
     fig = Figure(figsize=(9, 7), dpi=100)
     ax = fig.add_subplot(1, 1, 1)
-    labels = pictures.draw_plan(
-        ax, scenario=scenario, navgrid=navgrid, request=request, result=result
-    )
-    pictures._finish_with_labels(fig, [(ax, labels)])
+    labels = draw_plan(ax, scenario=scenario, navgrid=navgrid, request=request, result=result)
+    finish_with_labels(fig, [(ax, labels)])
     return fig, ax, labels
 
 
@@ -531,12 +553,12 @@ def test_plan_draws_the_route_with_its_steps_numbered_where_they_happen(
     assert any(s.action in ("left", "right") for s in steps)  # through the door: a turn
 
     fig, ax, _ = _drawn_plan(scenario, navgrid, request, result)
-    (line,) = _by_gid(fig, pictures.ROUTE_GID)
+    (line,) = _by_gid(fig, ROUTE_GID)
     assert np.array_equal(line.get_xydata(), np.asarray(told.route.path))
     assert line.get_xydata()[0] == pytest.approx(PLACED_VISITOR)  # from the placement
     # to the shop (the grid cell it stands in)
     assert math.dist(line.get_xydata()[-1], SHOP["position"]) <= navgrid.resolution_m  # type: ignore[arg-type]
-    numbers = _by_gid(fig, pictures.ROUTE_STEP_GID)
+    numbers = _by_gid(fig, ROUTE_STEP_GID)
     assert [t.get_text() for t in numbers] == [str(i) for i in range(1, len(steps) + 1)]
     for text, step in zip(numbers, steps, strict=True):
         assert text.xy == pytest.approx(step.at)  # each number points at its step
@@ -554,7 +576,7 @@ def test_plan_draws_the_route_with_its_steps_numbered_where_they_happen(
         boxes.append(box)
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
-            assert pictures._area(a, b) == 0.0
+            assert _area(a, b) == 0.0
 
 
 def test_plan_png_lists_the_numbered_steps_words(
@@ -565,7 +587,7 @@ def test_plan_png_lists_the_numbered_steps_words(
     navgrid = planner.grids().navgrid
     request, result = _routed(planner, "shop")
     told = planner.directions("shop", start_xy=PLACED_VISITOR, pointed="sign_a")
-    route = pictures.plan_route(scenario, navgrid, request, result)
+    route = plan_route(scenario, navgrid, request, result)
     assert route is not None and route.destination.name == "shop"
     assert " ".join(route.words) == told.text  # the words are what the visitor hears
     assert route.caption()[0].startswith("1. Walk") and route.caption()[-1].startswith(
@@ -580,12 +602,12 @@ def test_plan_png_lists_the_numbered_steps_words(
         savefig(self, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", spy)
-    path = pictures.write_plan_picture(
+    path = write_plan_picture(
         tmp_path / "plan.png", scenario=scenario, navgrid=navgrid, request=request, result=result
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     (fig,) = saved
-    (caption,) = _by_gid(fig, pictures.ROUTE_CAPTION_GID)
+    (caption,) = _by_gid(fig, ROUTE_CAPTION_GID)
     flat = " ".join(caption.get_text().split())
     for i, words in enumerate(route.words, start=1):
         assert f"{i}. {words}" in flat
@@ -595,7 +617,7 @@ def test_plan_png_lists_the_numbered_steps_words(
     assert 0 <= box.x0 and box.x1 <= fig.bbox.x1 and 0 <= box.y0 and box.y1 <= fig.bbox.y1
     # the picture shows the route in its colour
     img = mimage.imread(path)
-    assert _pixels_like(img, pictures.ROUTE_COLOUR).sum() > 300
+    assert _pixels_like(img, ROUTE_COLOUR).sum() > 300
 
 
 def test_a_route_leaving_the_map_ends_at_its_exit(scene: tuple[Path, Path]) -> None:
@@ -605,17 +627,17 @@ def test_a_route_leaving_the_map_ends_at_its_exit(scene: tuple[Path, Path]) -> N
     exit_xy = tuple(GARDEN["routes"][0]["exit"])  # type: ignore[index]
     request, result = _routed(planner, "garden")
     told = planner.directions("garden", start_xy=PLACED_VISITOR, pointed="sign_a")
-    route = pictures.plan_route(scenario, navgrid, request, result)
+    route = plan_route(scenario, navgrid, request, result)
     assert route is not None and route.destination.name == "garden"
     assert route.goal_xy == exit_xy
     assert math.dist(route.path[-1], exit_xy) <= navgrid.resolution_m  # its cell
     assert route.path == told.route.path and route.steps == told.route.steps
     # a request for a point of its own, whose landmark leaves at the garden's exit
     moved, _ = _routed(planner, "garden", destination=Point2(x=30.0, y=30.0))
-    found = pictures.scenario_destination(scenario, moved, result)
+    found = scenario_destination(scenario, moved, result)
     assert found is not None and found[0].name == "garden" and found[1] == exit_xy
     fig, _, _ = _drawn_plan(scenario, navgrid, request, result)
-    (line,) = _by_gid(fig, pictures.ROUTE_GID)
+    (line,) = _by_gid(fig, ROUTE_GID)
     assert np.array_equal(line.get_xydata(), np.asarray(told.route.path))
 
 
@@ -635,9 +657,7 @@ def _plan_figure(
         savefig(self, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", spy)
-    pictures.write_plan_picture(
-        path, scenario=scenario, navgrid=navgrid, request=request, result=result
-    )
+    write_plan_picture(path, scenario=scenario, navgrid=navgrid, request=request, result=result)
     assert path.stat().st_size > 10_000
     (fig,) = saved
     return fig
@@ -654,11 +674,11 @@ def test_a_destination_of_its_own_gets_a_plan_without_route(
     request, result = _placed(PLACED_GUIDE, PLACED_VISITOR)  # destination (9, 1): no shop's
     with caplog.at_level(logging.INFO, logger="svp.pictures"):
         fig = _plan_figure(scenario, navgrid, request, result, tmp_path / "plan.png", monkeypatch)
-    said = [r for r in caplog.records if r.name == "svp.pictures"]
+    said = [r for r in caplog.records if r.name.startswith("svp.pictures")]
     assert len(said) == 1 and said[0].levelno == logging.INFO
     assert "no route drawn" in said[0].getMessage() and "(9.00, 1.00)" in said[0].getMessage()
-    assert not _by_gid(fig, pictures.ROUTE_GID) and not _by_gid(fig, pictures.ROUTE_STEP_GID)
-    assert not _by_gid(fig, pictures.ROUTE_CAPTION_GID)
+    assert not _by_gid(fig, ROUTE_GID) and not _by_gid(fig, ROUTE_STEP_GID)
+    assert not _by_gid(fig, ROUTE_CAPTION_GID)
     # the plain way to the destination is still drawn
     assert "visitor's way to the destination" in fig.axes[0].get_legend_handles_labels()[1]
 
@@ -677,15 +697,15 @@ def test_directions_that_cannot_be_computed_leave_the_plan_without_route(
     def fail(*args: object, **kwargs: object) -> None:
         raise RequestError("no path on free floor from here")
 
-    monkeypatch.setattr(pictures.DirectionsService, "directions", fail)
+    monkeypatch.setattr(DirectionsService, "directions", fail)
     with caplog.at_level(logging.INFO, logger="svp.pictures"):
         fig = _plan_figure(scenario, navgrid, request, result, tmp_path / "plan.png", monkeypatch)
-    said = [r.getMessage() for r in caplog.records if r.name == "svp.pictures"]
+    said = [r.getMessage() for r in caplog.records if r.name.startswith("svp.pictures")]
     assert said == ["no route drawn to shop: no path on free floor from here"]
-    assert not _by_gid(fig, pictures.ROUTE_GID) and not _by_gid(fig, pictures.ROUTE_STEP_GID)
+    assert not _by_gid(fig, ROUTE_GID) and not _by_gid(fig, ROUTE_STEP_GID)
     # a plan without placement has no route either, and says nothing about it
     caplog.clear()
     _, none = _no_solution(scenario)
     with caplog.at_level(logging.INFO, logger="svp.pictures"):
-        assert pictures.plan_route(scenario, navgrid, request, none) is None
-    assert not [r for r in caplog.records if r.name == "svp.pictures"]
+        assert plan_route(scenario, navgrid, request, none) is None
+    assert not [r for r in caplog.records if r.name.startswith("svp.pictures")]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from svp import render
+from svp import offscreen, render
 from svp.cache import load_or_build_grids
 from svp.models import (
     VISIBILITY_UNIT_SR,
@@ -20,11 +20,11 @@ from svp.models import (
     Point2,
 )
 from svp.navgrid import build_navgrid
+from svp.offscreen import RenderUnavailableError
 from svp.planner import Planner
 from svp.raycast import SceneRaycaster
 from svp.render import (
     CubeMapRenderer,
-    RenderUnavailableError,
     SceneArrays,
     build_render_visibility_grid,
     face_solid_angles_sr,
@@ -234,7 +234,7 @@ def test_missing_egl_is_one_clear_line_and_rays_still_work(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setitem(sys.modules, "pyrender", None)  # import fails, as without EGL
-    monkeypatch.setattr(render, "_shared_offscreen", None)
+    monkeypatch.setattr(offscreen, "_shared_offscreen", None)
     scenario = load_scenario(_scene(tmp_path))
     with pytest.raises(RenderUnavailableError) as err:
         load_or_build_grids(scenario, resolution_m=1.5, backend="render", cache_dir=tmp_path)
@@ -352,7 +352,7 @@ def test_landmark_mask_holds_the_landmark_s_own_faces_whatever_their_group(
     seg = render.SegmentationRenderer(
         arrays=SceneArrays.from_scenario(scenario), width_px=96, height_px=64, yfov_rad=0.4
     )
-    pose = render.camera_pose(
+    pose = offscreen.camera_pose(
         np.array([0.0, 0.0, 1.65]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
     )
     masks = {n: seg.render_landmark_mask(pose, names.index(n)) for n in names}
