@@ -3,16 +3,17 @@ served as the ``guide/{r}/svp/plan`` queryable (``guide-agent run SCENARIO``).
 
 Threads: one tick thread owns the tree and every subscription (polled, never blocking); it
 ticks every ``tick_period_s``, and at once when a request or an answer arrives. One worker
-plans for the tree, another for the queryable, so a slow query never delays the task.
+plans for the tree, another for the queryable (guide_agent/plan_service.py), so a slow query
+never delays the task.
 
 Request policy: a GuidanceRequest's destination is a scenario destination name, or words that
 match one (its title, an alias, a typo: guide_agent/places.py), served as that destination; one
 that matches none (or several) is ``rejected`` at once, the reason naming the closest
 destinations ("unknown destination 'xyz'; did you mean: ...?"); otherwise it waits in a FIFO
 queue of ``queue_size`` requests beside the one in service, and one more is ``rejected`` as
-busy. Every request gets exactly one TaskResult: served ones from the tree,
-rejected ones at intake, and whatever is left when the agent stops gets ``failed``/``rejected``
-with the reason "the agent stopped".
+busy. Every request gets exactly one TaskResult (guide_agent/ledger.py): served ones from the
+tree, rejected ones at intake, and whatever is left when the agent stops gets
+``failed``/``rejected`` with the reason "the agent stopped".
 
 Peers: the agent watches the liveliness tokens ``guide/{r}/alive/*``. When a watched peer
 (``watched_peers``: the sim and the dialogue) that held its token withdraws it, the task in
@@ -29,108 +30,35 @@ import threading
 import time
 import uuid
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
-from concurrent.futures import TimeoutError as FuturesTimeout
 from pathlib import Path
 
 import py_trees
 import zenoh
 from py_trees.common import Status
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from behaviours.base import PlannerApi, TaskContext
 from behaviours.planning import PlanWorkers
 from behaviours.task import Check, RequestQueue
 from behaviours.zenoh_io import Bus
+from guide_agent.config import AgentConfig, config_from_args
 from guide_agent.health import PeerWatch
+from guide_agent.ledger import ResultLedger
 from guide_agent.places import PlaceMatcher
+from guide_agent.plan_service import PlanService, served_resolutions_m
 from guide_agent.signals import stop_on_signals
-from guide_agent.transport import DEFAULT_LISTEN, one_line
+from guide_agent.transport import DEFAULT_LISTEN
 from guide_agent.tree import build_tree, render
-from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys
+from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
-from svp.errors import SvpError, condense
-from svp.models import GuideModel, PlannerParams, PlanRequest
+from svp.errors import SvpError
 from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
-#: Queries waiting for the planner beyond this many are answered "busy" at once.
-MAX_PENDING_QUERIES = 32
-
-
-class AgentConfig(BaseModel):
-    """Every wait of the agent, with its default. World seconds are divided by ``time_scale``;
-    the planner's timeout is compute time and is not. Defaults marked (F) are those of the
-    supervisor the paper's authors used (FACTS.md).
-
-    Request policy (docs/RELIABILITY.md): requests are served one at a time in arrival order;
-    at most ``queue_size`` wait beside the one in service and any more are answered
-    ``rejected`` with a reason starting "busy"; a destination that is no destination name
-    and matches none by its words is ``rejected`` at once, with the closest ones.
-    Each request gets exactly one TaskResult, also when the agent stops (then ``failed`` for
-    the one in service, ``rejected`` for those waiting, reason "the agent stopped").
-    A planner call that overruns ``plan_timeout_s`` fails its task and is abandoned to its
-    own thread, so the next task plans at once."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-
-    time_scale: float = Field(1.0, gt=0.0, le=1000.0, description="World s per wall s.")
-    tick_period_s: float = Field(0.05, gt=0.0, le=1.0, description="Wall s between ticks.")
-    queue_size: int = Field(8, ge=0, le=10_000, description="Requests that may wait.")
-    max_replans: int = Field(2, ge=0, le=20, description="Re-plans when the visitor strays.")
-    answer_timeout_s: float = Field(15.0, gt=0.0, description="Wait for a check_seen answer.")
-    follow_answer_timeout_s: float = Field(
-        5.0, gt=0.0, description="Wait for an ask_to_follow answer; silence counts as yes."
-    )
-    point_hold_s: float = Field(2.5, ge=0.0, le=60.0, description="(F) pointing held.")
-    observe_s: float = Field(3.0, ge=0.0, description="(F) time given to look at a landmark.")
-    gesture_margin_s: float = Field(5.0, gt=0.0, description="Gesture lost after hold + this.")
-    perception_lost_s: float = Field(10.0, gt=0.0, description="(F) perception lost after.")
-    nav_timeout_s: float = Field(60.0, gt=0.0, description="Longest one navigation goal.")
-    follow_timeout_s: float = Field(60.0, gt=0.0, description="Visitor reaches placement.")
-    follow_stall_s: float = Field(
-        6.0, gt=0.0, description="Visitor makes no progress this long: stopped following."
-    )
-    follow_progress_m: float = Field(0.3, gt=0.0, description="What counts as progress.")
-    arrival_tolerance_m: float = Field(
-        0.6, gt=0.0, description="Visitor this close to their placement has arrived."
-    )
-    wander_m: float = Field(
-        2.0, gt=0.0, description="Visitor this much farther than their closest: walked away."
-    )
-    ask_to_move_m: float = Field(
-        0.5, ge=0.0, description="(F) the visitor is asked to follow only beyond this."
-    )
-    reposition_m: float = Field(
-        0.6, ge=0.0, description="(F) the robot takes a new place only beyond this."
-    )
-    base_tolerance_m: float = Field(0.3, ge=0.0, description="Robot this close is at base.")
-    accompany_max_m: float = Field(
-        60.0,
-        ge=0.0,
-        description="When pointing cannot work (no placement, or the landmark still not seen "
-        "after the fallbacks), the robot walks the visitor to the destination if the walk from "
-        "where it is is at most this long; 0 never.",
-    )
-    accompany_timeout_s: float = Field(
-        180.0, gt=0.0, description="The visitor reaches the destination walking with the robot."
-    )
-    plan_timeout_s: float = Field(10.0, gt=0.0, description="Planner compute time, wall s.")
-    watched_peers: tuple[str, ...] = Field(
-        (SIM, DIALOGUE),
-        description="Components whose liveliness token withdrawn ends the task in service "
-        "failed (only once they held one).",
-    )
-    navigation_peer: str = Field(
-        SIM, min_length=1, description="Component whose token stands for navigation."
-    )
-    guide_model: GuideModel | None = Field(None, description="None: the planner's default.")
-    params: PlannerParams | None = Field(None, description="None: the planner's defaults.")
-
 
 class GuideAgent:
-    """The supervisor: tree, tick thread, request intake and the svp/plan queryable."""
+    """The supervisor: tree, tick thread, request intake; it owns the svp/plan queryable and
+    the ledger that gives each request its one TaskResult."""
 
     def __init__(
         self,
@@ -152,10 +80,14 @@ class GuideAgent:
         self._plan_executor = PlanWorkers(name="agent-plan")
         self._wake = threading.Event()  # a request, an answer or a peer change: tick now
         self.peers = PeerWatch(session=session, keys=keys, on_change=self._wake.set)
-        self._query_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="svp-query")
-        self._query_planner = PlanWorkers(name="svp-query-plan")
-        self._pending_queries = 0
-        self._pending_lock = threading.Lock()
+        self.plan_service = PlanService(
+            session=session,
+            keys=keys,
+            planner=planner,
+            resolutions_m=served_resolutions_m(scenario, self.config.params),
+            plan_timeout_s=self.config.plan_timeout_s,
+        )
+        self.ledger = ResultLedger(send=self._send_result, apologize=self._apologize)
         self._namespace = f"/guide_agent_{uuid.uuid4().hex[:8]}"
         self.ctx = TaskContext(
             bus=self.bus,
@@ -183,13 +115,15 @@ class GuideAgent:
         self._stop = threading.Event()
         self._wake_subs: list[zenoh.Subscriber[None]] = []
         self._thread: threading.Thread | None = None
-        self._queryable: zenoh.Queryable[None] | None = None
         self._token: zenoh.LivelinessToken | None = None
         #: wall seconds between consecutive tick starts and tick durations (for benchmarks)
         self.tick_periods_s: deque[float] = deque(maxlen=100_000)
         self.tick_durations_s: deque[float] = deque(maxlen=100_000)
-        #: the latest results published (bounded: the agent runs for days)
-        self.results: deque[TaskResult] = deque(maxlen=1000)
+
+    @property
+    def results(self) -> deque[TaskResult]:
+        """The latest results published (bounded: the agent runs for days)."""
+        return self.ledger.results
 
     # --- lifecycle --------------------------------------------------------------------------
 
@@ -200,7 +134,7 @@ class GuideAgent:
         self.bus.open()
         for key in (self.keys.dialogue_request, self.keys.dialogue_answer):
             self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
-        self._queryable = self.session.declare_queryable(self.keys.svp_plan, self._on_query)
+        self.plan_service.start()
         self.peers.start()
         self.tree.setup(timeout=5.0)
         self._token = self.session.liveliness().declare_token(self.keys.alive(AGENT))
@@ -225,27 +159,24 @@ class GuideAgent:
         except Exception:
             log.exception("stopping the tree")
         if self._in_service is not None and not self._reported:
-            self._apologize(self._in_service, "the agent stopped")
-            self._publish_result(
+            self.ledger.finish(
                 TaskResult(
                     request_id=self._in_service.request_id,
                     outcome="failed",
                     reason="the agent stopped",
-                )
+                ),
+                apologize=True,
             )
         assert self.bus.requests is not None
-        for request in [*self.queue.drain(), *self.bus.requests.drain()]:
-            self._reject(request, "the agent stopped")
-        if self._queryable is not None:
-            self._queryable.undeclare()
-            self._queryable = None
+        arrived = [r for r in self.bus.requests.drain() if self.ledger.accept(r)]
+        for request in [*self.queue.drain(), *arrived]:
+            self.ledger.reject(request, "the agent stopped")
+        self.plan_service.close()
         if self._token is not None:
             self._token.undeclare()
             self._token = None
         self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
-        self._query_executor.shutdown(wait=False, cancel_futures=True)
-        self._query_planner.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
 
     def __enter__(self) -> GuideAgent:
@@ -298,17 +229,19 @@ class GuideAgent:
                 log.exception("stopping the tree after a failed tick")
             if self._in_service is not None and not self._reported:
                 reason = f"internal error: {type(exc).__name__}: {exc}".splitlines()[0][:500]
-                self._apologize(self._in_service, reason)
-                self._publish_result(
+                self.ledger.finish(
                     TaskResult(
                         request_id=self._in_service.request_id, outcome="failed", reason=reason
-                    )
+                    ),
+                    apologize=True,
                 )
             self._in_service = None
 
     def _intake(self) -> None:
         assert self.bus.requests is not None
         for request in self.bus.requests.drain():
+            if not self.ledger.accept(request):
+                continue  # one the ledger already knows: it has (or will have) its result
             resolved = self._resolve_destination(request)
             if resolved is None:
                 continue
@@ -316,7 +249,7 @@ class GuideAgent:
             # an idle robot takes the first request out of the queue at this very tick
             idle_slot = 1 if self._current_request() is None else 0
             if len(self.queue) >= self.queue.capacity + idle_slot:
-                self._reject(request, f"busy: {len(self.queue)} request(s) already waiting")
+                self.ledger.reject(request, f"busy: {len(self.queue)} request(s) already waiting")
                 continue
             self.queue.push(request)
             log.info("queued %s (%d waiting)", request.request_id, len(self.queue))
@@ -327,7 +260,7 @@ class GuideAgent:
         match no destination well enough, or several: then it is rejected, with the closest."""
         match = self.places.match(request.destination)
         if match.destination is None:
-            self._reject(request, match.reason())
+            self.ledger.reject(request, match.reason())
             return None
         if match.destination == request.destination:
             return request
@@ -343,22 +276,20 @@ class GuideAgent:
         )
         return request.model_copy(update={"destination": match.destination})
 
-    def _apologize(self, request: GuidanceRequest, reason: str) -> None:
+    def _apologize(self, result: TaskResult) -> None:
+        """The visitor hears why their request ends (the ledger calls this before ``result``)."""
+        reason = result.reason or ""
         self.bus.put(
             self.keys.dialogue_say,
             Utterance(
-                request_id=request.request_id,
+                request_id=result.request_id,
                 act="apologize",
                 text=f"Sorry: {reason}{'' if reason.endswith(('.', '?', '!')) else '.'}"[:2000],
             ),
         )
 
-    def _reject(self, request: GuidanceRequest, reason: str) -> None:
-        log.info("rejected %s: %s", request.request_id, reason)
-        self._apologize(request, reason)
-        self._publish_result(
-            TaskResult(request_id=request.request_id, outcome="rejected", reason=reason)
-        )
+    def _send_result(self, result: TaskResult) -> None:
+        self.bus.put(self.keys.task_result, result)
 
     def _report(self, result: TaskResult) -> None:
         """The tree's one result for the request in service; a second one is a bug, dropped."""
@@ -372,17 +303,7 @@ class GuideAgent:
             log.error("second result for %s dropped", result.request_id)
             return
         self._reported = True
-        self._publish_result(result)
-
-    def _publish_result(self, result: TaskResult) -> None:
-        self.results.append(result)
-        self.bus.put(self.keys.task_result, result)
-        log.info(
-            "result %s: %s%s",
-            result.request_id,
-            result.outcome,
-            f" ({result.reason})" if result.reason else "",
-        )
+        self.ledger.finish(result)
 
     def _current_request(self) -> GuidanceRequest | None:
         try:
@@ -393,7 +314,7 @@ class GuideAgent:
 
     def _switch_service(self, request: GuidanceRequest | None) -> None:
         if self._in_service is not None and not self._reported:
-            self._publish_result(
+            self.ledger.finish(
                 TaskResult(
                     request_id=self._in_service.request_id,
                     outcome="failed",
@@ -451,95 +372,6 @@ class GuideAgent:
                     f" ({node.feedback_message})" if node.feedback_message else "",
                 )
 
-    # --- the svp/plan queryable -------------------------------------------------------------
-
-    def _on_query(self, query: zenoh.Query) -> None:
-        """Runs on a Zenoh thread: validate at once, plan on the query worker."""
-        payload = query.payload
-        if payload is None:
-            query.reply_err("empty query: the payload must be a PlanRequest (JSON)")
-            log.warning("svp/plan: rejected an invalid PlanRequest: no payload")
-            return
-        try:
-            request = PlanRequest.model_validate_json(payload.to_bytes())
-        except ValidationError as exc:
-            why = one_line(condense(exc, where="payload"))
-            query.reply_err(f"invalid PlanRequest: {why}")
-            log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
-            return
-        except (ValueError, UnicodeDecodeError) as exc:
-            why = one_line(str(exc))
-            query.reply_err(f"invalid PlanRequest: {why}")
-            log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
-            return
-        served = self._served_resolutions()
-        asked = request.params.resolution_m
-        if asked is not None and all(abs(asked - r) > 1e-9 for r in served):
-            # building grids at another resolution takes minutes: never on a stranger's query
-            why = f"params.resolution_m {asked:g} m not served (only {', '.join(map(str, served))})"
-            query.reply_err(f"bad request: {why}")
-            log.warning("svp/plan: refused a request: %s", why)
-            return
-        with self._pending_lock:
-            if self._pending_queries >= MAX_PENDING_QUERIES:
-                query.reply_err(f"busy: {self._pending_queries} plans already waiting")
-                return
-            self._pending_queries += 1
-        try:
-            self._query_executor.submit(self._serve_query, query, request)
-        except RuntimeError:  # executor shut down: the agent is stopping
-            with self._pending_lock:
-                self._pending_queries -= 1
-            query.reply_err("the agent is stopping")
-
-    def _served_resolutions(self) -> list[float]:
-        """Grid resolutions the queryable plans at: the scenario's and the agent's own."""
-        served = [float(self.scenario.spec.grid.resolution_m)]
-        own = self.config.params.resolution_m if self.config.params is not None else None
-        if own is not None:
-            served.append(float(own))
-        return served
-
-    def _serve_query(self, query: zenoh.Query, request: PlanRequest) -> None:
-        """Query worker: queries are planned in turn, each at most ``plan_timeout_s``; an
-        overrunning call is abandoned so the queries behind it are not held up."""
-        timeout_s = self.config.plan_timeout_s
-        try:
-            if self._query_planner.stuck():
-                why = f"the planner is stuck ({self._query_planner.running()} calls never returned)"
-                query.reply_err(why)
-                log.warning("svp/plan: %s", why)
-                return
-            future = self._query_planner.submit(self.planner.plan, request)
-            try:
-                # not future.result(): re-raising here would tie this frame (and the query,
-                # which Zenoh only finalises once dropped) to the future's exception
-                exc = future.exception(timeout=timeout_s)
-            except FuturesTimeout:
-                self._query_planner.abandon(future)
-                why = f"the planner took longer than {timeout_s:g} s"
-                query.reply_err(why)
-                log.warning("svp/plan: %s", why)
-                return
-            if isinstance(exc, SvpError | ValueError):
-                why = one_line(str(exc))
-                query.reply_err(f"bad request: {why}")
-                log.warning("svp/plan: refused a request: %s", why)
-            elif exc is not None:  # a planner bug answers this query, never kills the agent
-                why = one_line(f"{type(exc).__name__}: {exc}")
-                log.error("svp/plan: planner failed: %s", why)
-                query.reply_err(f"planner failed: {why}")
-            else:
-                query.reply(
-                    self.keys.svp_plan,
-                    future.result().model_dump_json().encode(),
-                    encoding=zenoh.Encoding.APPLICATION_JSON,
-                )
-            del exc, future
-        finally:
-            with self._pending_lock:
-                self._pending_queries -= 1
-
 
 # --- command line ---------------------------------------------------------------------------
 
@@ -583,20 +415,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--print-tree", action="store_true", help="print the behaviour tree and exit"
     )
     add_zenoh_arguments(parser, default_listen=DEFAULT_LISTEN)
-
-
-def config_from_args(args: argparse.Namespace) -> AgentConfig:
-    """AgentConfig from ``--config`` and the options; a bad value is a one-line ValueError."""
-    base: dict[str, object] = {}
-    try:
-        if args.config is not None:
-            base = AgentConfig.model_validate_json(Path(args.config).read_bytes()).model_dump()
-        base.update(
-            time_scale=args.time_scale, queue_size=args.queue_size, max_replans=args.max_replans
-        )
-        return AgentConfig.model_validate(base)
-    except ValidationError as exc:
-        raise ValueError(f"bad agent configuration: {condense(exc, where='config')}") from None
 
 
 def run(args: argparse.Namespace) -> int:

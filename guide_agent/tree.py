@@ -75,7 +75,7 @@ from svp.models import PlanResult, Pose2
 from svp.routes.models import Route
 
 if TYPE_CHECKING:
-    from guide_agent.agent import AgentConfig
+    from guide_agent.config import AgentConfig
 
 log = logging.getLogger(__name__)
 

@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import zenoh  # noqa: E402
 
-from guide_agent.agent import AgentConfig, GuideAgent  # noqa: E402
+from guide_agent.agent import GuideAgent  # noqa: E402
+from guide_agent.config import AgentConfig  # noqa: E402
 from guide_agent.sim import World, WorldConfig  # noqa: E402
 from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from guide_msgs.keys import AGENT, Keys  # noqa: E402

@@ -12,7 +12,8 @@ from typing import Any
 import pytest
 import zenoh
 
-from guide_agent.agent import AgentConfig, GuideAgent
+from guide_agent.agent import GuideAgent
+from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue
 from guide_agent.sim import World, WorldConfig
 from guide_msgs.keys import AGENT, Keys

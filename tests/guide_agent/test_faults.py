@@ -18,7 +18,8 @@ from typing import Any
 
 import pytest
 
-from guide_agent.agent import AgentConfig, GuideAgent
+from guide_agent.agent import GuideAgent
+from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
 from guide_agent.sim import World, WorldConfig
 from guide_msgs.keys import SIM, Keys

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from guide_agent.agent import AgentConfig
+from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue
 from guide_agent.places import PlaceMatcher
 from guide_agent.sim import WorldConfig, load_navgrid

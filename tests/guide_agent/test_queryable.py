@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import pytest
 import zenoh
 
-from guide_agent.agent import AgentConfig, GuideAgent
+from guide_agent.agent import GuideAgent
+from guide_agent.config import AgentConfig
 from guide_msgs.keys import AGENT, Keys
 from svp.models import PlanResult
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY

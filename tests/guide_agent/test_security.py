@@ -22,7 +22,8 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from guide_agent.agent import AgentConfig, GuideAgent
+from guide_agent.agent import GuideAgent
+from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
 from guide_agent.sim import World, WorldConfig
 from guide_agent.transport import ZenohOptions, open_session

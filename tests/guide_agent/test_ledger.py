@@ -1,0 +1,141 @@
+"""The exactly-once result ledger alone (no Zenoh): each accepted request gets one TaskResult,
+a second one or one for a request never accepted is refused and logged."""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+
+from guide_agent.ledger import ResultLedger
+from guide_msgs.messages import GuidanceRequest, TaskResult
+
+
+class Outbox:
+    """What the ledger sent, in order: ('sorry', result) before an apology's result."""
+
+    def __init__(self) -> None:
+        self.sent: list[tuple[str, TaskResult]] = []
+
+    def send(self, result: TaskResult) -> None:
+        self.sent.append(("result", result))
+
+    def apologize(self, result: TaskResult) -> None:
+        self.sent.append(("sorry", result))
+
+    def results(self) -> list[TaskResult]:
+        return [r for kind, r in self.sent if kind == "result"]
+
+
+@pytest.fixture
+def outbox() -> Outbox:
+    return Outbox()
+
+
+@pytest.fixture
+def ledger(outbox: Outbox) -> ResultLedger:
+    return ResultLedger(send=outbox.send, apologize=outbox.apologize)
+
+
+def _request(request_id: str) -> GuidanceRequest:
+    return GuidanceRequest(request_id=request_id, visitor_id="v1", destination="office")
+
+
+def _result(request_id: str, outcome: str = "succeeded") -> TaskResult:
+    return TaskResult.model_validate({"request_id": request_id, "outcome": outcome})
+
+
+def test_an_accepted_request_gets_its_result(ledger: ResultLedger, outbox: Outbox) -> None:
+    assert ledger.accept(_request("r1"))
+    assert ledger.owes("r1")
+    assert ledger.finish(_result("r1")) is True
+    assert [r.request_id for r in outbox.results()] == ["r1"]
+    assert [r.request_id for r in ledger.results] == ["r1"]
+    assert not ledger.owes("r1")
+    assert ledger.pending() == []
+
+
+def test_a_result_for_an_unknown_request_is_refused_and_logged(
+    ledger: ResultLedger, outbox: Outbox, caplog: pytest.LogCaptureFixture
+) -> None:
+    ledger.accept(_request("r1"))
+    with caplog.at_level(logging.ERROR, logger="guide_agent.ledger"):
+        assert ledger.finish(_result("nobody")) is False
+    assert outbox.sent == []
+    assert list(ledger.results) == []
+    assert any("nobody" in r.getMessage() for r in caplog.records), caplog.text
+    assert [r.request_id for r in ledger.pending()] == ["r1"]  # the known one still owed
+
+
+def test_a_second_result_for_one_request_is_refused_and_logged(
+    ledger: ResultLedger, outbox: Outbox, caplog: pytest.LogCaptureFixture
+) -> None:
+    ledger.accept(_request("r1"))
+    assert ledger.finish(_result("r1", "succeeded")) is True
+    with caplog.at_level(logging.ERROR, logger="guide_agent.ledger"):
+        assert ledger.finish(_result("r1", "failed")) is False
+    assert [(r.request_id, r.outcome) for r in outbox.results()] == [("r1", "succeeded")]
+    assert [r.outcome for r in ledger.results] == ["succeeded"]
+    assert "second result for r1 dropped" in caplog.text
+
+
+def test_a_rejection_is_the_requests_one_result(
+    ledger: ResultLedger, outbox: Outbox, caplog: pytest.LogCaptureFixture
+) -> None:
+    ledger.accept(_request("r1"))
+    assert ledger.reject(_request("r1"), "busy: 8 request(s) already waiting") is True
+    assert [(kind, r.request_id, r.outcome) for kind, r in outbox.sent] == [
+        ("sorry", "r1", "rejected"),  # the apology goes out before the result
+        ("result", "r1", "rejected"),
+    ]
+    assert outbox.results()[0].reason == "busy: 8 request(s) already waiting"
+    assert not ledger.owes("r1")
+    with caplog.at_level(logging.ERROR, logger="guide_agent.ledger"):
+        assert ledger.finish(_result("r1")) is False
+        assert ledger.reject(_request("r1"), "again") is False
+    assert len(outbox.sent) == 2  # neither a result nor an apology after the rejection
+    assert "second result for r1 dropped" in caplog.text
+
+
+def test_apologize_only_when_asked(ledger: ResultLedger, outbox: Outbox) -> None:
+    ledger.accept(_request("r1"))
+    ledger.accept(_request("r2"))
+    ledger.finish(_result("r1"))
+    ledger.finish(
+        TaskResult(request_id="r2", outcome="failed", reason="the agent stopped"), apologize=True
+    )
+    assert [(kind, r.request_id) for kind, r in outbox.sent] == [
+        ("result", "r1"),
+        ("sorry", "r2"),
+        ("result", "r2"),
+    ]
+
+
+def test_pending_lists_the_requests_still_owed_oldest_first(ledger: ResultLedger) -> None:
+    for request_id in ("r1", "r2", "r3", "r4"):
+        ledger.accept(_request(request_id))
+    ledger.finish(_result("r2"))
+    ledger.reject(_request("r4"), "the agent stopped")
+    assert [r.request_id for r in ledger.pending()] == ["r1", "r3"]
+    assert ledger.owes("r1") and ledger.owes("r3")
+    assert not ledger.owes("r2") and not ledger.owes("r4")
+
+
+def test_a_repeated_request_id_is_owed_once_per_arrival(ledger: ResultLedger) -> None:
+    """Today each arrival is its own request (the durable ledger will refuse repeats)."""
+    ledger.accept(_request("r1"))
+    ledger.accept(_request("r1"))
+    assert ledger.finish(_result("r1")) is True
+    assert ledger.owes("r1")
+    assert ledger.finish(_result("r1")) is True
+    assert ledger.finish(_result("r1")) is False
+    assert ledger.pending() == []
+
+
+def test_the_history_of_results_is_bounded(outbox: Outbox) -> None:
+    ledger = ResultLedger(send=outbox.send, apologize=outbox.apologize, results_kept=3)
+    for i in range(5):
+        ledger.accept(_request(f"r{i}"))
+        ledger.finish(_result(f"r{i}"))
+    assert [r.request_id for r in ledger.results] == ["r2", "r3", "r4"]
+    assert len(outbox.results()) == 5
