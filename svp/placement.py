@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import binary_dilation
@@ -21,8 +22,9 @@ from svp.errors import RequestError
 from svp.models import PlanRequest, PlanResult, Point2, Pose2
 from svp.search import Choice, Evaluation, Problem, SearchOutcome
 
-if TYPE_CHECKING:
-    from svp.planner import Planner
+#: Re-measures (guide, visitor) scores of problem landmarks at placements (the planner's ray
+#: caster with both bodies): problem, guide xy (N, 2), visitor xy (N, 2), landmark indices (N,).
+Measure = Callable[[Problem, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 log = logging.getLogger("svp.planner")
 
@@ -40,7 +42,7 @@ class Placement:
     rejected: int
 
     def result(
-        self, planner: Planner, request: PlanRequest, ev: Evaluation, outcome: SearchOutcome
+        self, *, measure: Measure, request: PlanRequest, ev: Evaluation, outcome: SearchOutcome
     ) -> PlanResult:
         p = ev.problem
         g_xy, v_xy = self.guide_xy, self.visitor_xy
@@ -61,7 +63,7 @@ class Placement:
         gs, vs = np.zeros(L), np.zeros(L)
         idx = np.flatnonzero(maybe)
         n = len(idx)
-        gs[idx], vs[idx] = planner._measure(p, np.tile(g_xy, (n, 1)), np.tile(v_xy, (n, 1)), idx)
+        gs[idx], vs[idx] = measure(p, np.tile(g_xy, (n, 1)), np.tile(v_xy, (n, 1)), idx)
         seen = (gs >= p.params.v_min_guide) & (vs >= thr_v)
         request_names = list(dict.fromkeys(lm_.name for lm_ in request.landmarks))
         visible = [n for n in request_names if seen[p.landmark_names.index(n)]]

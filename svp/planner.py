@@ -483,7 +483,7 @@ class Planner:
         if request.params.prefer_start:
             kept = self._start_placement(request, p)
             if kept is not None:
-                return kept.result(self, request, ev, outcome)
+                return kept.result(measure=self._measure, request=request, ev=ev, outcome=outcome)
         choice = choose(
             ev, outcome, self._verifier(ev), max_candidates=request.params.max_verified_candidates
         )
@@ -521,7 +521,7 @@ class Planner:
             d_visitor_m=float(p.d_visitor_m.ravel()[ev.visitor_cell[state]]),
             rejected=choice.rejected,
         )
-        return placement.result(self, request, ev, outcome)
+        return placement.result(measure=self._measure, request=request, ev=ev, outcome=outcome)
 
     def _start_placement(self, request: PlanRequest, p: Problem) -> Placement | None:
         """The current positions, as they are, when they already are a valid placement: every

@@ -1,0 +1,112 @@
+"""The house's layers, read from the source: every import, also inside functions and under
+TYPE_CHECKING, runs one way, and no two modules import each other in any form.
+
+svp (the planner) < guide_msgs (messages, keys) < behaviours (the tree's leaves, through a
+port) < guide_agent (Zenoh, the tree, the processes). The oracle is the import statements
+themselves (``ast``), not the code's behaviour."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import networkx as nx
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("svp", "guide_msgs", "behaviours", "guide_agent")
+#: package -> what it may import among the project's packages
+ALLOWED = {
+    "svp": {"svp"},
+    "guide_msgs": {"guide_msgs", "svp"},
+    "behaviours": {"behaviours", "guide_msgs", "svp"},
+    "guide_agent": {"guide_agent", "behaviours", "guide_msgs", "svp"},
+}
+#: third-party middleware the lower layers must not see
+MIDDLEWARE = {"zenoh", "zenoh_ext"}
+MAX_LINES = 700
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {
+        _module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))
+    }
+
+
+def _imports(path: Path, module: str) -> set[str]:
+    """Every module named by an import anywhere in the file (absolute names)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[: len(anchor) - (node.level - 1)]
+                base = ".".join([*anchor, base] if base else anchor)
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+    return found
+
+
+def _graph() -> nx.DiGraph:
+    modules = _modules()
+    graph = nx.DiGraph()
+    graph.add_nodes_from(modules)
+    for name, path in modules.items():
+        for target in _imports(path, name):
+            if target in modules and target != name:
+                graph.add_edge(name, target)
+    return graph
+
+
+def test_packages_import_only_the_layers_below() -> None:
+    wrong = []
+    for name, path in _modules().items():
+        layer = name.split(".")[0]
+        for target in _imports(path, name):
+            top = target.split(".")[0]
+            if top in ALLOWED and top not in ALLOWED[layer]:
+                wrong.append(f"{name} imports {target}")
+            if top in MIDDLEWARE and layer != "guide_agent":
+                wrong.append(f"{name} imports {target} (only guide_agent talks to Zenoh)")
+    assert wrong == []
+
+
+def test_no_two_modules_import_each_other_in_any_form() -> None:
+    cycles = [c for c in nx.simple_cycles(_graph()) if len(c) > 1]
+    assert cycles == [], f"import cycles: {cycles[:5]}"
+
+
+@pytest.mark.parametrize("package", ["svp", "behaviours", "guide_agent"])
+def test_no_file_is_over_700_lines(package: str) -> None:
+    long = {
+        str(p.relative_to(ROOT)): n
+        for p in (ROOT / package).rglob("*.py")
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES
+    }
+    assert long == {}
+
+
+def test_the_reader_sees_a_cycle_when_there_is_one(tmp_path: Path) -> None:
+    """The oracle itself: two files that import each other (one inside a function, one under
+    TYPE_CHECKING) are found."""
+    a = tmp_path / "a.py"
+    a.write_text("def f():\n    from svp.b import x\n", encoding="utf-8")
+    b = tmp_path / "b.py"
+    b.write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from svp import a\n",
+        encoding="utf-8",
+    )
+    assert "svp.b" in _imports(a, "svp.a")
+    assert "svp.a" in _imports(b, "svp.b")
