@@ -17,7 +17,7 @@ from pydantic import BaseModel
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("guide_agent.agent", "the supervisor process: the behaviour tree, talking over Zenoh"),
-    "sim": ("guide_agent.sim", "simulated perception, navigation and gestures"),
+    "sim": ("guide_agent.sim.command", "simulated perception, navigation and gestures"),
     "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
 }

@@ -83,7 +83,7 @@ class Hall:
 @pytest.fixture(scope="session")
 def hall(tmp_path_factory: pytest.TempPathFactory) -> Hall:
     """The test hall, loaded once, with its navigation grid."""
-    from guide_agent.sim import load_navgrid
+    from guide_agent.sim.config import load_navgrid
 
     root = make_hall(tmp_path_factory.mktemp("hall"), resolution_m=TEST_RESOLUTION_M)
     scenario = load_scenario(root)
@@ -172,7 +172,7 @@ class TaskSystem:
         agent_config: Any,
     ) -> None:
         from guide_agent.agent import GuideAgent
-        from guide_agent.sim import World
+        from guide_agent.sim.node import World
 
         self.net = net
         self.keys = keys

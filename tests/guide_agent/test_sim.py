@@ -16,7 +16,9 @@ import pytest
 import zenoh
 
 from guide_agent.dialogue import wait_for_match, wait_for_token
-from guide_agent.sim import FollowPolicy, Mover, World, WorldConfig, on_grid
+from guide_agent.sim.config import WorldConfig
+from guide_agent.sim.motion import FollowPolicy, Mover, on_grid
+from guide_agent.sim.node import World
 from guide_msgs.keys import SIM, Keys
 from guide_msgs.messages import Message, NavCancel, NavGoal, PointGesture, Pose2, Utterance
 from tests.guide_agent.conftest import TEST_TIME_SCALE, Hall, Recorder, ZenohNet
