@@ -1,28 +1,36 @@
 """What every behaviour of the guide task shares: the context, the blackboard and the phases.
 
 Task data lives on a py-trees blackboard under a namespace of its own per agent (tests run
-several agents in one process, and the blackboard storage is global). The keys are:
+several agents in one process, and the blackboard storage is global). Each behaviour registers
+only the keys it reads (READ) or writes (WRITE): ``READS``/``WRITES`` on its class, plus the
+``reads`` its caller names for the functions it is handed (a Check's predicate, a Say's words).
 
-``request`` (GuidanceRequest), ``visitor`` (latest HumanState of the request's visitor),
-``visitor_seen_at`` (monotonic s), ``plan`` (PlanResult), ``landmark``/``route`` (what is pointed
-at now), ``tried`` (landmarks pointed at without success), ``seen`` (the landmark the visitor
-saw), ``failure`` (reason of the latest failure), ``retryable`` (whether re-planning may help),
-``replans`` (how many times the task re-planned), ``phase``/``phase_detail`` (what a person
-watching sees), ``excluded`` (landmarks the next plan must not use), ``last_answer``.
+The task's keys (``TASK_KEYS``, cleared when a request is taken) are: ``request``
+(GuidanceRequest), ``visitor`` (latest HumanState of the request's visitor), ``visitor_seen_at``
+(monotonic s), ``plan`` (PlanResult), ``guiding`` (whether the visitor must walk to the plan's
+placement, decided once when the plan arrives), ``landmark``/``route`` (what is pointed at now),
+``tried`` (landmarks pointed at without success), ``seen`` (the landmark the visitor saw),
+``failure`` (reason of the latest failure), ``retryable`` (whether re-planning may help),
+``replans``, ``phase``/``phase_detail`` (what a person watching sees), ``excluded`` (landmarks
+the next plan must not use), ``last_answer``, ``pointing_failure``, ``second_landmark``.
+
+The world's keys (``WORLD_KEYS``, written every tick by the first branch from the port):
+``nav_state``/``nav_state_at``, ``gestures`` (id -> GestureState), ``answers`` (TimedAnswer
+tuple) and ``next_answer_seq``.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Executor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviours.zenoh_io import Bus
+from behaviours.port import WorldPort
 from guide_msgs.messages import Phase, TaskResult
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
 
@@ -37,6 +45,7 @@ TASK_KEYS = (
     "visitor",
     "visitor_seen_at",
     "plan",
+    "guiding",
     "landmark",
     "route",
     "tried",
@@ -51,6 +60,11 @@ TASK_KEYS = (
     "pointing_failure",
     "second_landmark",
 )
+WORLD_KEYS = ("nav_state", "nav_state_at", "gestures", "answers", "next_answer_seq")
+#: What :meth:`TaskBehaviour.fail` writes.
+FAILS = ("failure", "retryable")
+#: What :meth:`TaskBehaviour.set_phase` writes.
+PHASES = ("phase", "phase_detail")
 
 
 class PlannerApi(Protocol):
@@ -111,7 +125,7 @@ class TaskContext:
     whose token stands for navigation (the sim's, in simulation).
     """
 
-    bus: Bus
+    port: WorldPort
     scenario: Scenario
     planner: PlannerApi
     executor: Executor
@@ -129,22 +143,55 @@ class TaskContext:
         return seconds / self.time_scale
 
     def now(self) -> float:
-        return self.bus.clock()
+        return self.port.clock()
 
     def peer_down(self, component: str) -> bool:
         """True when ``component`` held a liveliness token and has withdrawn it."""
         return self.peers is not None and self.peers.down(component)
 
 
-class TaskBehaviour(py_trees.behaviour.Behaviour):
-    """A behaviour with the task context and read/write access to the task's blackboard keys."""
+def context_of(node: py_trees.behaviour.Behaviour, kwargs: dict[str, Any]) -> TaskContext:
+    """The TaskContext handed to ``tree.setup(ctx=...)`` (py_trees passes setup's keyword
+    arguments to every node, as py_trees_ros passes its ROS node)."""
+    ctx = kwargs.get("ctx")
+    if not isinstance(ctx, TaskContext):
+        raise TypeError(f"{node.name!r}: set the tree up with setup(ctx=TaskContext(...))")
+    return ctx
 
-    def __init__(self, name: str, *, ctx: TaskContext) -> None:
+
+class TaskBehaviour(py_trees.behaviour.Behaviour):
+    """A behaviour with the task context and access to the blackboard keys it declares.
+
+    Built without any context (so a tree can be built and printed with no middleware); the
+    context arrives in :meth:`setup` (``tree.setup(ctx=...)``), which also attaches the
+    blackboard client in the agent's namespace. ``READS``/``WRITES`` (class attributes) are
+    what the behaviour itself touches; ``reads`` adds what the functions handed to it read.
+    Reading or writing anything else raises, which the agent turns into a failed task: the
+    data flow stays what the tree says it is."""
+
+    READS: ClassVar[tuple[str, ...]] = ()
+    WRITES: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, name: str, *, reads: Iterable[str] = ()) -> None:
         super().__init__(name)
-        self.ctx = ctx
-        self.bb = self.attach_blackboard_client(name=name, namespace=ctx.namespace)
-        for key in TASK_KEYS:
+        self.writes = frozenset(self.WRITES)
+        self.reads = frozenset(set(self.READS) | set(reads)) - self.writes
+        self._ctx: TaskContext | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        """Take the task context and register the declared keys (py-trees' setup step)."""
+        self._ctx = context_of(self, kwargs)
+        self.bb = self.attach_blackboard_client(name=self.name, namespace=self._ctx.namespace)
+        for key in sorted(self.writes):
             self.bb.register_key(key=key, access=Access.WRITE)
+        for key in sorted(self.reads):
+            self.bb.register_key(key=key, access=Access.READ)
+
+    @property
+    def ctx(self) -> TaskContext:
+        if self._ctx is None:
+            raise RuntimeError(f"{self.name!r} ticked before tree.setup(ctx=...)")
+        return self._ctx
 
     def get(self, key: str, default: Any = None) -> Any:
         """A blackboard value, or ``default`` when it was never set."""
@@ -175,8 +222,10 @@ class TaskBehaviour(py_trees.behaviour.Behaviour):
 class SetPhase(TaskBehaviour):
     """Marks a phase change; the agent publishes a TaskStatus with a tree snapshot for it."""
 
-    def __init__(self, phase: Phase, *, ctx: TaskContext, detail: str = "") -> None:
-        super().__init__(f"Phase: {phase}", ctx=ctx)
+    WRITES = PHASES
+
+    def __init__(self, phase: Phase, *, detail: str = "") -> None:
+        super().__init__(f"Phase: {phase}")
         self.phase = phase
         self.detail = detail
 

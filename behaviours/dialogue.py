@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 
 from py_trees.common import Status
 
-from behaviours.base import TaskBehaviour, TaskContext
+from behaviours.base import FAILS, TaskBehaviour
+from behaviours.port import Outbound, TimedAnswer
 from guide_msgs.messages import AnswerAct, GuidanceRequest, Utterance, UtteranceAct
 from svp.models import Pose2
 from svp.routes.models import Route
@@ -25,18 +26,22 @@ def landmark_words(name: str) -> str:
 
 class Say(TaskBehaviour):
     """Publish one Utterance of the current request; succeeds at once (speech is the dialogue's
-    business). Fails only when there is no request to speak about."""
+    business). Fails only when there is no request to speak about. ``reads``: the keys its
+    ``compose`` and ``route_of`` read."""
+
+    READS = ("request",)
+    WRITES = FAILS
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         act: UtteranceAct,
         compose: Compose,
         route_of: Callable[[TaskBehaviour], Route | None] | None = None,
+        reads: Iterable[str] = (),
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name, reads=reads)
         self.act = act
         self.compose = compose
         self.route_of = route_of
@@ -55,46 +60,45 @@ class Say(TaskBehaviour):
             target=target,
             route=route,
         )
-        self.ctx.bus.put(self.ctx.bus.keys.dialogue_say, utterance)
+        self.ctx.port.publish(Outbound.SAY, utterance)
         self.feedback_message = f"{self.act}: {text}"
         log.info("say [%s] %s: %s", request.request_id, self.act, text)
         return Status.SUCCESS
 
 
 class WaitForAnswer(TaskBehaviour):
-    """Wait for the visitor's next answer to the current request, at most ``timeout_s`` (world
-    seconds, scaled). Each answer act maps to SUCCESS or FAILURE; an act not in ``outcomes`` is
-    ignored, and a timeout returns ``on_timeout``. Only answers that arrive after this behaviour
-    started count, so a late answer to an earlier question is not taken for this one."""
+    """Wait for the visitor's next answer to the current request. Each answer act maps to
+    SUCCESS or FAILURE (``last_answer`` is the act); an act not in ``outcomes`` is ignored.
+    Only answers that arrive after this behaviour started count, so a late answer to an earlier
+    question is not taken for this one. RUNNING until an answer: the Timeout around it decides
+    what silence means (``last_answer`` stays None)."""
+
+    READS = ("request", "answers", "next_answer_seq")
+    WRITES = ("last_answer", *FAILS)
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         outcomes: Mapping[AnswerAct, Status],
-        timeout_s: float,
-        on_timeout: Status = Status.FAILURE,
         failure_reason: str = "the visitor said {answer}",
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name)
         self.outcomes = dict(outcomes)
-        self.timeout_s = timeout_s
-        self.on_timeout = on_timeout
         self.failure_reason = failure_reason
         self._since_seq = 0
-        self._deadline = 0.0
 
     def initialise(self) -> None:
-        self._since_seq = self.ctx.bus.next_answer_seq()
-        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
+        self._since_seq = int(self.get("next_answer_seq") or 0)
+        self.bb.set("last_answer", None)  # until this question is answered
         self.feedback_message = "waiting for an answer"
 
     def update(self) -> Status:
         request: GuidanceRequest | None = self.get("request")
         if request is None:
             return self.fail("no request to wait an answer for")
-        for timed in self.ctx.bus.answers:
+        answers: tuple[TimedAnswer, ...] = self.get("answers") or ()
+        for timed in answers:
             if timed.seq < self._since_seq or timed.answer.request_id != request.request_id:
                 continue
             self._since_seq = timed.seq + 1
@@ -107,10 +111,4 @@ class WaitForAnswer(TaskBehaviour):
                 return self.fail(self.failure_reason.format(answer=timed.answer.act))
             self.feedback_message = f"answered {timed.answer.act}"
             return status
-        if self.ctx.now() >= self._deadline:
-            self.bb.set("last_answer", None)  # silence: nobody said anything to this question
-            if self.on_timeout == Status.FAILURE:
-                return self.fail(f"no answer within {self.timeout_s:g} s")
-            self.feedback_message = f"no answer within {self.timeout_s:g} s: going on"
-            return self.on_timeout
         return Status.RUNNING

@@ -10,17 +10,19 @@ from __future__ import annotations
 import logging
 import math
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from py_trees.common import Status
 
-from behaviours.base import TaskBehaviour, TaskContext
-from guide_msgs.messages import NavCancel, NavGoal
+from behaviours.base import FAILS, TaskBehaviour
+from behaviours.port import Outbound
+from guide_msgs.messages import NavCancel, NavGoal, NavState
 from svp.models import Pose2
 
 log = logging.getLogger(__name__)
 
-#: Longest one navigation goal may take before it is cancelled (world seconds).
+#: Longest one navigation goal may take before it is cancelled (world seconds; the Timeout
+#: around a MoveTo).
 NAV_TIMEOUT_S = 60.0
 #: Navigation that has not reported for this long is taken for dead (world seconds).
 NAV_SILENCE_S = 10.0
@@ -30,10 +32,8 @@ Target = Callable[[TaskBehaviour], Pose2 | None]
 
 def navigation_silent(behaviour: TaskBehaviour, silence_s: float = NAV_SILENCE_S) -> bool:
     """True when no NavState arrived for ``silence_s`` world seconds (or ever)."""
-    bus = behaviour.ctx.bus
-    return bus.nav_state_at is None or (
-        behaviour.ctx.now() - bus.nav_state_at > behaviour.ctx.scaled(silence_s)
-    )
+    at: float | None = behaviour.get("nav_state_at")
+    return at is None or behaviour.ctx.now() - at > behaviour.ctx.scaled(silence_s)
 
 
 def navigation_down(behaviour: TaskBehaviour) -> bool:
@@ -44,7 +44,7 @@ def navigation_down(behaviour: TaskBehaviour) -> bool:
 
 def robot_distance_m(behaviour: TaskBehaviour, target: Pose2 | None) -> float:
     """Straight-line distance from the robot's last reported pose to ``target`` (inf if unknown)."""
-    nav = behaviour.ctx.bus.nav_state
+    nav: NavState | None = behaviour.get("nav_state")
     if nav is None or target is None:
         return math.inf
     return math.hypot(nav.x - target.x, nav.y - target.y)
@@ -54,25 +54,26 @@ class MoveTo(TaskBehaviour):
     """Drive the robot to ``target(self)`` and wait until navigation reports ``succeeded``.
 
     Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), falls silent
-    for ``silence_s``, withdraws its liveliness token, or after ``timeout_s``; it leaves the
-    robot stopped (NavCancel on timeout, silence, death and pre-emption).
+    for ``silence_s`` or withdraws its liveliness token; it leaves the robot stopped (NavCancel
+    on silence, death and pre-emption, which is also what a :class:`behaviours.timeout.Timeout`
+    around it does: wrap it in one, ``NAV_TIMEOUT_S`` by default).
     """
+
+    READS = ("nav_state", "nav_state_at")
+    WRITES = FAILS
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         target: Target,
-        timeout_s: float = NAV_TIMEOUT_S,
         silence_s: float = NAV_SILENCE_S,
+        reads: Iterable[str] = (),
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name, reads=reads)
         self.target = target
-        self.timeout_s = timeout_s
         self.silence_s = silence_s
         self.goal_id: str | None = None
-        self._deadline = 0.0
 
     def initialise(self) -> None:
         self.goal_id = None
@@ -80,16 +81,15 @@ class MoveTo(TaskBehaviour):
         if pose is None:
             return
         self.goal_id = f"goal-{uuid.uuid4().hex[:12]}"
-        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
         goal = NavGoal(goal_id=self.goal_id, x=pose.x, y=pose.y, yaw=pose.yaw)
-        self.ctx.bus.put(self.ctx.bus.keys.nav_goal, goal)
+        self.ctx.port.publish(Outbound.NAV_GOAL, goal)
         self.feedback_message = f"driving to ({pose.x:.2f}, {pose.y:.2f})"
         log.info("nav goal %s -> (%.2f, %.2f)", self.goal_id, pose.x, pose.y)
 
     def update(self) -> Status:
         if self.goal_id is None:
             return self.fail("no pose to drive to")
-        nav = self.ctx.bus.nav_state
+        nav: NavState | None = self.get("nav_state")
         if nav is not None and nav.goal_id == self.goal_id:
             if nav.status == "succeeded":
                 self.feedback_message = f"arrived at ({nav.x:.2f}, {nav.y:.2f})"
@@ -103,9 +103,6 @@ class MoveTo(TaskBehaviour):
         if navigation_silent(self, self.silence_s):
             self._cancel("navigation silent")
             return self.fail(f"navigation has not reported for {self.silence_s:g} s")
-        if self.ctx.now() >= self._deadline:
-            self._cancel("timed out")
-            return self.fail(f"the robot did not arrive within {self.timeout_s:g} s")
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
@@ -115,6 +112,6 @@ class MoveTo(TaskBehaviour):
     def _cancel(self, why: str) -> None:
         if self.goal_id is None:
             return
-        self.ctx.bus.put(self.ctx.bus.keys.nav_cancel, NavCancel(goal_id=self.goal_id))
+        self.ctx.port.publish(Outbound.NAV_CANCEL, NavCancel(goal_id=self.goal_id))
         log.info("nav goal %s cancelled (%s)", self.goal_id, why)
         self.goal_id = None

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from py_trees.common import Status
 
-from behaviours.base import TaskBehaviour, TaskContext
+from behaviours.base import FAILS, TaskBehaviour
 
 log = logging.getLogger(__name__)
 
@@ -24,10 +24,12 @@ class PeersAlive(TaskBehaviour):
     before or during this task. A component that never held a token is not judged (its
     silence timeouts still apply)."""
 
+    WRITES = FAILS
+
     def __init__(
-        self, name: str, *, ctx: TaskContext, components: Sequence[str], watch: bool = True
+        self, name: str, *, components: Sequence[str], watch: bool = True
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name)
         self.components = tuple(components)
         self.watch = watch
         self._deaths_at_start: dict[str, int] = {}

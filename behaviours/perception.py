@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from py_trees.common import Status
 
-from behaviours.base import TaskBehaviour, TaskContext
+from behaviours.base import FAILS, WORLD_KEYS, TaskBehaviour
 from guide_msgs.messages import GuidanceRequest, HumanState
 from svp.models import Pose2
 
@@ -22,16 +22,26 @@ log = logging.getLogger(__name__)
 PERCEPTION_LOST_S = 10.0
 
 
-class VisitorToBlackboard(TaskBehaviour):
-    """Copy the latest HumanState of the current request's visitor onto the blackboard, every
-    tick (the py-trees "topics to blackboard" idiom). Always succeeds."""
+class WorldToBlackboard(TaskBehaviour):
+    """Copy what the world reported onto the blackboard, every tick, before the task ticks (the
+    py-trees "topics to blackboard" idiom): navigation, gestures, answers, and the latest
+    HumanState of the current request's visitor. Always succeeds."""
+
+    READS = ("request",)
+    WRITES = ("visitor", "visitor_seen_at", *WORLD_KEYS)
 
     def update(self) -> Status:
+        heard = self.ctx.port.heard()
+        self.bb.set("nav_state", heard.nav_state)
+        self.bb.set("nav_state_at", heard.nav_state_at)
+        self.bb.set("gestures", heard.gestures)
+        self.bb.set("answers", heard.answers)
+        self.bb.set("next_answer_seq", heard.next_answer_seq)
         request: GuidanceRequest | None = self.get("request")
         if request is None:
             self.feedback_message = "no visitor"
             return Status.SUCCESS
-        seen = self.ctx.bus.human(request.visitor_id)
+        seen = heard.humans.get(request.visitor_id)
         if seen is not None:
             self.bb.set("visitor", seen[0])
             self.bb.set("visitor_seen_at", seen[1])
@@ -46,33 +56,30 @@ def visitor_age_s(behaviour: TaskBehaviour) -> float:
 
 
 class WaitForVisitor(TaskBehaviour):
-    """Wait until both the visitor and the robot are located (a fresh HumanState and a NavState),
-    at most ``timeout_s`` world seconds; planning needs both positions."""
+    """Wait until both the visitor and the robot are located (a HumanState and a NavState no
+    older than ``fresh_s`` world seconds); planning needs both positions. RUNNING until then:
+    the Timeout around it says which one is missing (:meth:`missing`)."""
 
-    def __init__(
-        self, name: str, *, ctx: TaskContext, timeout_s: float = PERCEPTION_LOST_S
-    ) -> None:
-        super().__init__(name, ctx=ctx)
-        self.timeout_s = timeout_s
-        self._deadline = 0.0
+    READS = ("request", "visitor_seen_at", "nav_state_at")
 
-    def initialise(self) -> None:
-        self._deadline = self.ctx.now() + self.ctx.scaled(self.timeout_s)
+    def __init__(self, name: str, *, fresh_s: float = PERCEPTION_LOST_S) -> None:
+        super().__init__(name)
+        self.fresh_s = fresh_s
+
+    def missing(self) -> str:
+        """Who is not located ("" when both are)."""
+        if visitor_age_s(self) > self.ctx.scaled(self.fresh_s):
+            request: GuidanceRequest | None = self.get("request")
+            return "the visitor " + (request.visitor_id if request else "?")
+        robot_at: float | None = self.get("nav_state_at")
+        if robot_at is None or self.ctx.now() - robot_at > self.ctx.scaled(self.fresh_s):
+            return "the robot's navigation"
+        return ""
 
     def update(self) -> Status:
-        fresh_visitor = visitor_age_s(self) <= self.ctx.scaled(self.timeout_s)
-        robot_at = self.ctx.bus.nav_state_at
-        fresh_robot = robot_at is not None and (
-            self.ctx.now() - robot_at <= self.ctx.scaled(self.timeout_s)
-        )
-        if fresh_visitor and fresh_robot:
+        if not self.missing():
             self.feedback_message = "visitor and robot located"
             return Status.SUCCESS
-        if self.ctx.now() >= self._deadline:
-            request: GuidanceRequest | None = self.get("request")
-            who = request.visitor_id if request else "?"
-            missing = "the visitor " + who if not fresh_visitor else "the robot's navigation"
-            return self.fail(f"{missing} not perceived for {self.timeout_s:g} s")
         self.feedback_message = "waiting for perception"
         return Status.RUNNING
 
@@ -84,44 +91,44 @@ class VisitorFollows(TaskBehaviour):
     Fails (retryable: re-planning from where both are may help) when the visitor is lost by
     perception, walks away (``wander_m`` farther from the target than their closest approach),
     or makes less than ``progress_m`` of progress in ``stall_s``. With ``until_arrived`` it
-    succeeds once the visitor is within ``tolerance_m`` of the target (at most ``timeout_s``);
-    without, it only watches (never succeeds) and is meant to run beside the robot's motion.
+    succeeds once the visitor is within ``tolerance_m`` of the target (bound it with a
+    Timeout); without, it only watches (never succeeds) and is meant to run beside the robot's
+    motion.
     """
+
+    READS = ("plan", "visitor", "visitor_seen_at")
+    WRITES = FAILS
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         until_arrived: bool,
         tolerance_m: float = 0.6,
         progress_m: float = 0.3,
         stall_s: float = 6.0,
         wander_m: float = 2.0,
-        timeout_s: float = 60.0,
         lost_s: float = PERCEPTION_LOST_S,
         target: Callable[[TaskBehaviour], Pose2 | None] | None = None,
+        reads: Iterable[str] = (),
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name, reads=reads)
         self.target = target
         self.until_arrived = until_arrived
         self.tolerance_m = tolerance_m
         self.progress_m = progress_m
         self.stall_s = stall_s
         self.wander_m = wander_m
-        self.timeout_s = timeout_s
         self.lost_s = lost_s
         self._best_m = math.inf  # closest approach to the target so far
         self._anchor_m = math.inf  # distance at the last real progress
         self._best_at = 0.0  # when that progress was made
-        self._deadline = 0.0
 
     def initialise(self) -> None:
         now = self.ctx.now()
         self._best_m = math.inf
         self._anchor_m = math.inf
         self._best_at = now
-        self._deadline = now + self.ctx.scaled(self.timeout_s)
 
     def update(self) -> Status:
         if self.target is not None:
@@ -150,11 +157,6 @@ class VisitorFollows(TaskBehaviour):
         if not arrived and now - self._best_at > self.ctx.scaled(self.stall_s):
             return self.fail(
                 f"the visitor stopped following ({distance_m:.1f} m from their placement)",
-                retryable=True,
-            )
-        if self.until_arrived and now >= self._deadline:
-            return self.fail(
-                f"the visitor did not reach their placement within {self.timeout_s:g} s",
                 retryable=True,
             )
         return Status.RUNNING

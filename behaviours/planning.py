@@ -19,10 +19,11 @@ from typing import ParamSpec, TypeVar
 
 from py_trees.common import Status
 
-from behaviours.base import TaskBehaviour, TaskContext
+from behaviours.base import FAILS, TaskBehaviour
 from behaviours.navigation import navigation_silent
 from behaviours.perception import PERCEPTION_LOST_S, visitor_age_s
-from guide_msgs.messages import GuidanceRequest, HumanState, TaskPlan
+from behaviours.port import Outbound
+from guide_msgs.messages import GuidanceRequest, HumanState, NavState, TaskPlan
 from svp.errors import SvpError
 from svp.models import PlanRequest, PlanResult, VisitorModel
 
@@ -106,26 +107,26 @@ class PlanPlacement(TaskBehaviour):
     """Ask the planner for the robot's and the visitor's placements from where both are now.
 
     Writes ``plan`` (and ``landmark``/``route``) on success. Fails, not retryable, on a planner
-    error, a timeout or ``no_solution``, or when either position is stale (perception lost:
-    planning from where someone was is pointless), with the reason on the blackboard.
+    error or ``no_solution``, or when either position is stale (perception lost: planning from
+    where someone was is pointless), with the reason on the blackboard. Bound it with a
+    compute-time Timeout (``PLAN_TIMEOUT_S``): stopped while computing, it abandons the call.
     Landmarks listed in ``excluded`` are left out of the request (fallback after the visitor
     did not see them).
     """
+
+    READS = ("request", "visitor", "visitor_seen_at", "nav_state", "nav_state_at", "excluded")
+    WRITES = ("plan", "landmark", "route", *FAILS)
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
-        timeout_s: float = PLAN_TIMEOUT_S,
         lost_s: float = PERCEPTION_LOST_S,
     ) -> None:
-        super().__init__(name, ctx=ctx)
-        self.timeout_s = timeout_s
+        super().__init__(name)
         self.lost_s = lost_s
         self._future: Future[PlanResult] | None = None
         self._plan_request: PlanRequest | None = None
-        self._deadline = 0.0
         self._error: str | None = None
 
     def initialise(self) -> None:
@@ -139,7 +140,6 @@ class PlanPlacement(TaskBehaviour):
         if isinstance(workers, PlanWorkers) and workers.stuck():
             self._error = f"the planner is stuck ({workers.running()} earlier calls never returned)"
             return
-        self._deadline = self.ctx.now() + self.timeout_s
         self._plan_request = plan_request
         self._future = workers.submit(self.ctx.planner.plan, plan_request)
         self.feedback_message = "planning"
@@ -155,7 +155,7 @@ class PlanPlacement(TaskBehaviour):
     def _request(self) -> PlanRequest:
         request: GuidanceRequest = self.bb.get("request")
         visitor: HumanState | None = self.get("visitor")
-        nav = self.ctx.bus.nav_state
+        nav: NavState | None = self.get("nav_state")
         if visitor is None or visitor_age_s(self) > self.ctx.scaled(self.lost_s):
             raise ValueError(f"lost sight of the visitor for {self.lost_s:g} s")
         if nav is None or navigation_silent(self, self.lost_s):
@@ -186,9 +186,6 @@ class PlanPlacement(TaskBehaviour):
             return self.fail(self._error)
         assert self._future is not None
         if not self._future.done():
-            if self.ctx.now() >= self._deadline:
-                self._abandon()
-                return self.fail(f"the planner took longer than {self.timeout_s:g} s")
             return Status.RUNNING
         try:
             result = self._future.result()
@@ -219,7 +216,7 @@ class PlanPlacement(TaskBehaviour):
         if self._plan_request is None:
             return
         plan = TaskPlan(request_id=request.request_id, request=self._plan_request, result=result)
-        self.ctx.bus.put(self.ctx.bus.keys.task_plan, plan)
+        self.ctx.port.publish(Outbound.TASK_PLAN, plan)
 
     def _abandon(self) -> None:
         """Drop the current call; a computing one is abandoned so it cannot delay the next."""

@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import logging
+import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 import py_trees
 from py_trees.common import Status
 
-from behaviours.base import TASK_KEYS, TaskBehaviour, TaskContext
+from behaviours.base import FAILS, PHASES, TASK_KEYS, TaskBehaviour, context_of
 from behaviours.planning import visitor_model_from
-from guide_msgs.messages import GuidanceRequest, Outcome, TaskResult
+from guide_msgs.messages import GuidanceRequest, HumanState, NavState, Outcome, TaskResult
 from svp.models import PlanResult
 from svp.routes.directions import Directions, second_landmark_candidates
 
@@ -54,8 +56,10 @@ class TakeRequest(TaskBehaviour):
     """Wait (RUNNING, phase ``idle``) for the next queued request; then clear the previous task's
     data, put the request on the blackboard and succeed (phase ``received``)."""
 
-    def __init__(self, name: str, *, ctx: TaskContext, queue: RequestQueue) -> None:
-        super().__init__(name, ctx=ctx)
+    WRITES = TASK_KEYS
+
+    def __init__(self, name: str, *, queue: RequestQueue) -> None:
+        super().__init__(name)
         self.queue = queue
 
     def initialise(self) -> None:
@@ -83,17 +87,18 @@ class TakeRequest(TaskBehaviour):
 
 class Check(TaskBehaviour):
     """A condition on the blackboard: SUCCESS when ``predicate(self)`` holds, else FAILURE.
-    ``because`` explains the result in the tree's feedback (why a step is skipped)."""
+    ``because`` explains the result in the tree's feedback (why a step is skipped); ``reads``
+    names the keys the predicate reads (a condition writes nothing)."""
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         predicate: Callable[[TaskBehaviour], bool],
+        reads: Iterable[str] = (),
         because: str = "",
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name, reads=reads)
         self.predicate = predicate
         self.because = because
 
@@ -107,8 +112,8 @@ class Check(TaskBehaviour):
 class Wait(TaskBehaviour):
     """Let ``duration_s`` world seconds pass (scaled), e.g. for the visitor to look."""
 
-    def __init__(self, name: str, *, ctx: TaskContext, duration_s: float) -> None:
-        super().__init__(name, ctx=ctx)
+    def __init__(self, name: str, *, duration_s: float) -> None:
+        super().__init__(name)
         self.duration_s = duration_s
         self._until = 0.0
 
@@ -119,8 +124,42 @@ class Wait(TaskBehaviour):
         return Status.SUCCESS if self.ctx.now() >= self._until else Status.RUNNING
 
 
+class DecideGuiding(TaskBehaviour):
+    """Lock, the moment a plan arrives, whether the visitor must walk to it: the plan guides
+    (``plan.guiding``) and the visitor stands at least ``ask_to_move_m`` from their placement
+    (FACTS.md: 0.5 m). Written once as ``guiding``, so what follows (guide, or only reposition
+    the robot) never changes its mind because the visitor moved meanwhile: a guiding move
+    that aborts after the visitor arrived fails, it is not silently retried as a reposition."""
+
+    READS = ("plan", "visitor")
+    WRITES = ("guiding",)
+
+    def __init__(self, name: str, *, ask_to_move_m: float) -> None:
+        super().__init__(name)
+        self.ask_to_move_m = ask_to_move_m
+
+    def update(self) -> Status:
+        plan: PlanResult | None = self.get("plan")
+        visitor: HumanState | None = self.get("visitor")
+        if plan is None or plan.visitor is None or not plan.guiding:
+            guiding = False
+            why = "the plan does not move the visitor"
+        elif visitor is None:
+            guiding, why = True, "the visitor's position is unknown"
+        else:
+            away_m = math.hypot(visitor.x - plan.visitor.x, visitor.y - plan.visitor.y)
+            guiding = away_m >= self.ask_to_move_m
+            why = f"the visitor is {away_m:.2f} m from their placement"
+        self.bb.set("guiding", guiding)
+        self.feedback_message = f"{'guide' if guiding else 'reposition only'}: {why}"
+        return Status.SUCCESS
+
+
 class MarkTried(TaskBehaviour):
     """The visitor did not see the current landmark: remember it so fallbacks avoid it."""
+
+    READS = ("landmark",)
+    WRITES = ("tried", "excluded")
 
     def update(self) -> Status:
         landmark: str | None = self.get("landmark")
@@ -136,6 +175,9 @@ class MarkTried(TaskBehaviour):
 class RecordSeen(TaskBehaviour):
     """The visitor confirmed seeing the current landmark: it is the one the directions use."""
 
+    READS = ("landmark",)
+    WRITES = ("seen",)
+
     def update(self) -> Status:
         self.bb.set("seen", self.get("landmark"))
         self.feedback_message = f"seen: {self.get('landmark')}"
@@ -145,6 +187,9 @@ class RecordSeen(TaskBehaviour):
 class ChooseVisibleFallback(TaskBehaviour):
     """Pick another landmark visible from both placements (the plan's ``visible_landmarks``) that
     one of the destination's routes is based on and that was not tried yet."""
+
+    READS = ("plan", "request", "tried")
+    WRITES = ("landmark", "route", *FAILS)
 
     def update(self) -> Status:
         plan: PlanResult | None = self.get("plan")
@@ -169,13 +214,14 @@ class Replan(py_trees.decorators.Decorator):
     may cure (``retryable`` on the blackboard: the visitor stopped following, walked away, was
     lost), at most ``max_replans`` times; any other failure, or one too many, is final."""
 
-    def __init__(
-        self, name: str, *, child: py_trees.behaviour.Behaviour, ctx: TaskContext, max_replans: int
-    ) -> None:
+    def __init__(self, name: str, *, child: py_trees.behaviour.Behaviour, max_replans: int) -> None:
         super().__init__(name=name, child=child)
         self.max_replans = max_replans
-        self.bb = self.attach_blackboard_client(name=name, namespace=ctx.namespace)
-        for key in ("failure", "retryable", "replans", "phase_detail"):
+
+    def setup(self, **kwargs: Any) -> None:
+        ctx = context_of(self, kwargs)
+        self.bb = self.attach_blackboard_client(name=self.name, namespace=ctx.namespace)
+        for key in ("replans", *FAILS):
             self.bb.register_key(key=key, access=py_trees.common.Access.WRITE)
 
     def update(self) -> Status:
@@ -203,8 +249,11 @@ class FinishTask(TaskBehaviour):
     """Publish the one TaskResult of the current request (through the context's ``report``,
     which enforces exactly-once) and mark the phase ``done``."""
 
-    def __init__(self, name: str, *, ctx: TaskContext, outcome: Outcome) -> None:
-        super().__init__(name, ctx=ctx)
+    READS = ("request", "plan", "seen")
+    WRITES = (*PHASES, *FAILS)
+
+    def __init__(self, name: str, *, outcome: Outcome) -> None:
+        super().__init__(name)
         self.outcome = outcome
 
     def update(self) -> Status:
@@ -237,6 +286,9 @@ class NoteFailure(TaskBehaviour):
     """Keep the current failure reason as ``pointing_failure`` (what made the robot change
     course), so a later failure can be reported with it. Always succeeds."""
 
+    READS = ("failure",)
+    WRITES = ("pointing_failure",)
+
     def update(self) -> Status:
         self.bb.set("pointing_failure", self.get("failure"))
         return Status.SUCCESS
@@ -245,6 +297,9 @@ class NoteFailure(TaskBehaviour):
 class CombineFailure(TaskBehaviour):
     """Report both reasons when a fallback failed after ``pointing_failure``: "why pointing
     failed; walking there failed: why that failed". Always succeeds."""
+
+    READS = ("pointing_failure",)
+    WRITES = ("failure",)
 
     def update(self) -> Status:
         first: str | None = self.get("pointing_failure")
@@ -258,22 +313,25 @@ class ChooseSecondLandmark(TaskBehaviour):
     """Pick a second landmark to point at along the way (the paper's Fig. 2d): one near the
     directions' first turn that the robot and the visitor both see from where they stand now,
     bodies included. Writes ``second_landmark``; fails (nothing to add) when the directions
-    have no turn or no such landmark is in view."""
+    have no turn or no such landmark is in view. ``reads``: what ``directions_of`` reads."""
+
+    READS = ("nav_state", "visitor", "seen", "landmark")
+    WRITES = ("second_landmark",)
 
     def __init__(
         self,
         name: str,
         *,
-        ctx: TaskContext,
         directions_of: Callable[[TaskBehaviour], Directions | None],
+        reads: Iterable[str] = (),
     ) -> None:
-        super().__init__(name, ctx=ctx)
+        super().__init__(name, reads=reads)
         self.directions_of = directions_of
 
     def update(self) -> Status:
         self.bb.set("second_landmark", None)
         directions = self.directions_of(self)
-        nav = self.ctx.bus.nav_state
+        nav: NavState | None = self.get("nav_state")
         visitor = self.get("visitor")
         if directions is None or nav is None or visitor is None:
             self.feedback_message = "no computed directions, or positions unknown"

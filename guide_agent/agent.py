@@ -39,7 +39,7 @@ from py_trees.common import Status
 from behaviours.base import PlannerApi, TaskContext
 from behaviours.planning import PlanWorkers
 from behaviours.task import Check, RequestQueue
-from behaviours.zenoh_io import Bus
+from guide_agent.bus import Bus
 from guide_agent.config import AgentConfig, config_from_args
 from guide_agent.health import PeerWatch
 from guide_agent.ledger import ResultLedger
@@ -90,7 +90,7 @@ class GuideAgent:
         self.ledger = ResultLedger(send=self._send_result, apologize=self._apologize)
         self._namespace = f"/guide_agent_{uuid.uuid4().hex[:8]}"
         self.ctx = TaskContext(
-            bus=self.bus,
+            port=self.bus,
             scenario=scenario,
             planner=planner,
             executor=self._plan_executor,
@@ -103,8 +103,11 @@ class GuideAgent:
             peers=self.peers,
             navigation_peer=self.config.navigation_peer,
         )
-        self.root = build_tree(ctx=self.ctx, config=self.config, queue=self.queue)
+        self.root = build_tree(config=self.config, queue=self.queue)
         self.tree = py_trees.trees.BehaviourTree(self.root)
+        # the context reaches every behaviour here (py_trees_ros hands its node the same way);
+        # no timeout: it only attaches blackboard clients, and a timeout needs the main thread
+        self.tree.setup(ctx=self.ctx)
         self._bb = py_trees.blackboard.Client(name="agent", namespace=self._namespace)
         for key in ("request", "phase", "phase_detail"):
             self._bb.register_key(key=key, access=py_trees.common.Access.READ)
@@ -136,7 +139,6 @@ class GuideAgent:
             self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
         self.plan_service.start()
         self.peers.start()
-        self.tree.setup(timeout=5.0)
         self._token = self.session.liveliness().declare_token(self.keys.alive(AGENT))
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="agent-tick", daemon=True)
@@ -442,12 +444,8 @@ def run(args: argparse.Namespace) -> int:
         except (SvpError, ValueError, OSError) as exc:
             print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
             return 2
-    if args.print_tree:
-        with _print_session() as session:
-            agent = GuideAgent(
-                scenario=scenario, session=session, keys=keys, planner=planner, config=config
-            )
-            print(agent.tree_text())
+    if args.print_tree:  # the tree is built from the configuration alone: no session needed
+        print(render(build_tree(config=config, queue=RequestQueue(config.queue_size))))
         return 0
     with stop_on_signals() as stop, open_session(zenoh_options(args)) as session:
         agent = GuideAgent(
@@ -460,10 +458,3 @@ def run(args: argparse.Namespace) -> int:
         finally:
             agent.stop()
     return 0
-
-
-def _print_session() -> zenoh.Session:
-    """A session that talks to nobody (no endpoints), only to build and print the tree."""
-    from guide_agent.transport import ZenohOptions, open_session
-
-    return open_session(ZenohOptions(listen=(), connect=()))

@@ -28,7 +28,6 @@ says why a step was skipped.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -38,18 +37,19 @@ from py_trees.common import ParallelPolicy, Status
 from py_trees.composites import Parallel, Selector, Sequence
 from py_trees.decorators import FailureIsSuccess
 
-from behaviours.base import SetPhase, TaskBehaviour, TaskContext
+from behaviours.base import SetPhase, TaskBehaviour
 from behaviours.dialogue import Say, WaitForAnswer, landmark_words
 from behaviours.gestures import PointAt
 from behaviours.navigation import MoveTo, navigation_down, navigation_silent, robot_distance_m
 from behaviours.peers import PeersAlive
-from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVisitor
+from behaviours.perception import VisitorFollows, WaitForVisitor, WorldToBlackboard
 from behaviours.planning import PlanPlacement
 from behaviours.task import (
     Check,
     ChooseSecondLandmark,
     ChooseVisibleFallback,
     CombineFailure,
+    DecideGuiding,
     FinishTask,
     MarkTried,
     NoteFailure,
@@ -59,7 +59,12 @@ from behaviours.task import (
     TakeRequest,
     Wait,
 )
+from behaviours.timeout import Reason, Timeout
 from guide_agent.tree_routes import (
+    DESTINATION_READS,
+    GAVE_UP_READS,
+    ROUTE_READS,
+    WALK_READS,
     destination_pose,
     destination_words,
     needs_route,
@@ -70,7 +75,6 @@ from guide_agent.tree_routes import (
     second_point_words,
     walk_allowed,
 )
-from guide_msgs.messages import HumanState
 from svp.models import PlanResult, Pose2
 from svp.routes.models import Route
 
@@ -101,10 +105,11 @@ def _visitor_pose(b: TaskBehaviour) -> Pose2 | None:
 
 
 class TreeBuilder:
-    """Builds the task tree for one agent (each behaviour gets the shared context)."""
+    """Builds the task tree for one agent from its configuration alone: the context (port,
+    planner, clock) comes later, through ``tree.setup(ctx=...)``, so a tree can be built and
+    printed with no middleware at all."""
 
-    def __init__(self, *, ctx: TaskContext, config: AgentConfig, queue: RequestQueue) -> None:
-        self.ctx = ctx
+    def __init__(self, *, config: AgentConfig, queue: RequestQueue) -> None:
         self.config = config
         self.queue = queue
 
@@ -116,12 +121,19 @@ class TreeBuilder:
         act: str,
         text: object,
         *,
+        reads: tuple[str, ...] = (),
         route_of: Callable[[TaskBehaviour], Route | None] | None = None,
         target_of: Callable[[TaskBehaviour], Pose2 | None] = _visitor_pose,
+        target_reads: tuple[str, ...] = ("plan",),
     ) -> Say:
-        """``text`` is a string or a function of the behaviour; the landmark and the visitor's
-        target (``target_of``: the plan's placement by default) ride along where the act needs
-        them."""
+        """``text`` is a string or a function of the behaviour (reading ``reads``); the
+        landmark and the visitor's target (``target_of``: the plan's placement by default,
+        reading ``target_reads``) ride along where the act needs them."""
+        keys = set(reads)
+        if act in ("point", "check_seen", "route"):
+            keys.add("landmark")
+        if act == "ask_to_follow":
+            keys.update(target_reads)
 
         def compose(b: TaskBehaviour) -> tuple[str, str | None, Pose2 | None]:
             words = text(b) if callable(text) else str(text)
@@ -129,19 +141,86 @@ class TreeBuilder:
             target = target_of(b) if act == "ask_to_follow" else None
             return words, landmark, target
 
-        return Say(name, ctx=self.ctx, act=act, compose=compose, route_of=route_of)  # type: ignore[arg-type]
+        return Say(
+            name,
+            act=act,  # type: ignore[arg-type]
+            compose=compose,
+            route_of=route_of,
+            reads=sorted(keys),
+        )
 
     def optional(self, name: str, *, skip_when: Check, step: Behaviour) -> Selector:
         return Selector(name, memory=True, children=[skip_when, step])
 
-    def move_to(self, name: str, target: object) -> MoveTo:
-        return MoveTo(
-            name,
-            ctx=self.ctx,
-            target=target,  # type: ignore[arg-type]
-            timeout_s=self.config.nav_timeout_s,
-            silence_s=self.config.perception_lost_s,
+    def within(
+        self,
+        child: Behaviour,
+        duration_s: float,
+        reason: Reason,
+        *,
+        on_timeout: Status = Status.FAILURE,
+        retryable: bool = False,
+        world_time: bool = True,
+    ) -> Timeout:
+        """``child``, stopped after ``duration_s`` (world seconds unless ``world_time`` is
+        False) with ``reason``: the one way every wait of the task is bounded."""
+        return Timeout(
+            f"Within {duration_s:g} s" + ("" if world_time else " of compute"),
+            child=child,
+            duration_s=duration_s,
+            reason=reason,
+            on_timeout=on_timeout,
+            retryable=retryable,
+            world_time=world_time,
         )
+
+    def move_to(self, name: str, target: object, *, reads: tuple[str, ...]) -> Timeout:
+        """Drive to ``target(b)`` (a function reading ``reads``), within ``nav_timeout_s``."""
+        c = self.config
+        move = MoveTo(
+            name,
+            target=target,  # type: ignore[arg-type]
+            silence_s=c.perception_lost_s,
+            reads=reads,
+        )
+        return self.within(
+            move, c.nav_timeout_s, f"the robot did not arrive within {c.nav_timeout_s:g} s"
+        )
+
+    def point_at(self, name: str, *, key: str = "landmark") -> Timeout:
+        """Point at the landmark named by ``key``; the gesture must end within its hold and
+        the configured margin."""
+        c = self.config
+        limit_s = c.point_hold_s + c.gesture_margin_s
+        point = PointAt(name, hold_s=c.point_hold_s, key=key)
+        return self.within(
+            point, limit_s, f"the pointing gesture did not finish within {limit_s:g} s"
+        )
+
+    def answer(
+        self,
+        name: str,
+        *,
+        outcomes: dict[str, Status],
+        timeout_s: float,
+        failure_reason: str,
+        silence_goes_on: bool = False,
+    ) -> Timeout:
+        """Wait for the visitor's answer, at most ``timeout_s``: silence fails the step, or
+        with ``silence_goes_on`` lets the task go on."""
+        wait = WaitForAnswer(
+            name,
+            outcomes=outcomes,  # type: ignore[arg-type]
+            failure_reason=failure_reason,
+        )
+        if silence_goes_on:
+            return self.within(
+                wait,
+                timeout_s,
+                f"no answer within {timeout_s:g} s: going on",
+                on_timeout=Status.SUCCESS,
+            )
+        return self.within(wait, timeout_s, f"no answer within {timeout_s:g} s")
 
     def visitor_follows(
         self,
@@ -150,64 +229,59 @@ class TreeBuilder:
         until_arrived: bool,
         timeout_s: float,
         target: Callable[[TaskBehaviour], Pose2 | None] | None = None,
-    ) -> VisitorFollows:
-        """Watch the visitor walk to their placement (or ``target``) with the config's bounds."""
+        reads: tuple[str, ...] = (),
+    ) -> Behaviour:
+        """Watch the visitor walk to their placement (or ``target``, reading ``reads``) with the
+        config's bounds; with ``until_arrived``, at most ``timeout_s`` (retryable)."""
         c = self.config
-        return VisitorFollows(
+        follows = VisitorFollows(
             name,
-            ctx=self.ctx,
             until_arrived=until_arrived,
             tolerance_m=c.arrival_tolerance_m,
             progress_m=c.follow_progress_m,
             stall_s=c.follow_stall_s,
             wander_m=c.wander_m,
-            timeout_s=timeout_s,
             lost_s=c.perception_lost_s,
             target=target,
+            reads=reads,
+        )
+        if not until_arrived:
+            return follows
+        return self.within(
+            follows,
+            timeout_s,
+            f"the visitor did not reach their placement within {timeout_s:g} s",
+            retryable=True,
         )
 
     # --- steps ----------------------------------------------------------------------------
 
-    def guiding_needed(self, b: TaskBehaviour) -> bool:
-        """The plan guides (``plan.guiding``) and the visitor really has to walk: at least
-        ``ask_to_move_m`` from where perception sees them (FACTS.md: 0.5 m). When only the
-        robot moves, it repositions without asking the visitor to follow."""
-        plan = _plan(b)
-        visitor: HumanState | None = b.get("visitor")
-        if plan is None or plan.visitor is None or not plan.guiding:
-            return False
-        if visitor is None:
-            return True
-        away_m = math.hypot(visitor.x - plan.visitor.x, visitor.y - plan.visitor.y)
-        return away_m >= self.config.ask_to_move_m
-
     def plan_and_guide(self, name: str) -> Replan:
         """Plan from where both are; guide if the plan needs it, else only reposition the robot.
         Re-planned when the visitor does not come along, at most ``max_replans`` times."""
-        c, ctx = self.config, self.ctx
+        c = self.config
         guide = Sequence(
             "Guide the visitor",
             memory=True,
             children=[
                 Check(
                     "Guiding needed?",
-                    ctx=ctx,
-                    predicate=lambda b: self.guiding_needed(b),
-                    because=f"the plan moves the visitor {c.ask_to_move_m:g} m or more",
+                    predicate=lambda b: bool(b.get("guiding")),
+                    reads=("guiding",),
+                    because="decided when the plan came",
                 ),
-                SetPhase("guiding", ctx=ctx),
+                SetPhase("guiding"),
                 self.say(
                     "Ask to follow",
                     "ask_to_follow",
                     "Please come with me, I will show you the way from over there.",
                 ),
-                WaitForAnswer(
+                self.answer(
                     "Will you follow?",
-                    ctx=ctx,
                     outcomes={"yes": Status.SUCCESS, "no": Status.FAILURE},
                     timeout_s=c.follow_answer_timeout_s,
-                    on_timeout=Status.SUCCESS,
                     failure_reason="the visitor declined to follow",
+                    silence_goes_on=True,
                 ),
                 self._move_with_visitor(),
                 self.visitor_follows(
@@ -221,19 +295,19 @@ class TreeBuilder:
             children=[
                 Check(
                     "No guiding needed?",
-                    ctx=ctx,
-                    predicate=lambda b: _plan(b) is not None and not self.guiding_needed(b),
+                    predicate=lambda b: _plan(b) is not None and b.get("guiding") is False,
+                    reads=("plan", "guiding"),
                     because="the visitor can stay where they are",
                 ),
                 self.optional(
                     "Move if needed",
                     skip_when=Check(
                         "Robot already placed?",
-                        ctx=ctx,
                         predicate=lambda b: robot_distance_m(b, _guide_pose(b)) <= c.reposition_m,
+                        reads=("nav_state", "plan"),
                         because=f"within {c.reposition_m:g} m of its placement",
                     ),
-                    step=self.move_to("Move to placement", _guide_pose),
+                    step=self.move_to("Move to placement", _guide_pose, reads=("plan",)),
                 ),
             ],
         )
@@ -241,21 +315,22 @@ class TreeBuilder:
             name,
             memory=True,
             children=[
-                SetPhase("planning", ctx=ctx),
-                PlanPlacement(
-                    "Plan placement (SVP)",
-                    ctx=ctx,
-                    timeout_s=c.plan_timeout_s,
-                    lost_s=c.perception_lost_s,
+                SetPhase("planning"),
+                self.within(
+                    PlanPlacement("Plan placement (SVP)", lost_s=c.perception_lost_s),
+                    c.plan_timeout_s,
+                    f"the planner took longer than {c.plan_timeout_s:g} s",
+                    world_time=False,  # computation, not the world's time
                 ),
+                DecideGuiding("Guide or reposition?", ask_to_move_m=c.ask_to_move_m),
                 Selector("Go to the placements", memory=True, children=[guide, reposition]),
             ],
         )
-        return Replan(f"Re-plan: {name}", child=body, ctx=ctx, max_replans=c.max_replans)
+        return Replan(f"Re-plan: {name}", child=body, max_replans=c.max_replans)
 
     def _move_with_visitor(self) -> Parallel:
         c = self.config
-        move = self.move_to("Robot to placement", _guide_pose)
+        move = self.move_to("Robot to placement", _guide_pose, reads=("plan",))
         watch = self.visitor_follows(
             "Visitor comes along", until_arrived=False, timeout_s=c.follow_timeout_s
         )
@@ -266,12 +341,12 @@ class TreeBuilder:
         )
 
     def point_and_check(self, name: str) -> Sequence:
-        c, ctx = self.config, self.ctx
+        c = self.config
         return Sequence(
             name,
             memory=True,
             children=[
-                SetPhase("pointing", ctx=ctx),
+                SetPhase("pointing"),
                 self.say(
                     "Say: look there",
                     "point",
@@ -281,24 +356,18 @@ class TreeBuilder:
                     "Point and let the visitor look",
                     policy=ParallelPolicy.SuccessOnAll(synchronise=True),
                     children=[
-                        PointAt(
-                            "Point and hold",
-                            ctx=ctx,
-                            hold_s=c.point_hold_s,
-                            margin_s=c.gesture_margin_s,
-                        ),
-                        Wait("Visitor looks", ctx=ctx, duration_s=c.observe_s),
+                        self.point_at("Point and hold"),
+                        Wait("Visitor looks", duration_s=c.observe_s),
                     ],
                 ),
-                SetPhase("checking", ctx=ctx),
+                SetPhase("checking"),
                 self.say(
                     "Ask: seen?",
                     "check_seen",
                     lambda b: f"Do you see the {landmark_words(b.get('landmark') or '')}?",
                 ),
-                WaitForAnswer(
+                self.answer(
                     "Seen?",
-                    ctx=ctx,
                     outcomes={
                         "seen": Status.SUCCESS,
                         "yes": Status.SUCCESS,
@@ -308,12 +377,11 @@ class TreeBuilder:
                     timeout_s=c.answer_timeout_s,
                     failure_reason="the visitor did not see the landmark ({answer})",
                 ),
-                RecordSeen("Landmark seen", ctx=ctx),
+                RecordSeen("Landmark seen"),
             ],
         )
 
     def point_until_seen(self) -> Selector:
-        ctx = self.ctx
         return Selector(
             "Point until seen",
             memory=True,
@@ -324,8 +392,8 @@ class TreeBuilder:
                     "Fall back: visible landmark",
                     memory=True,
                     children=[
-                        MarkTried("Not seen", ctx=ctx),
-                        ChooseVisibleFallback("Another visible landmark", ctx=ctx),
+                        MarkTried("Not seen"),
+                        ChooseVisibleFallback("Another visible landmark"),
                         self.point_and_check("Point at the fallback"),
                     ],
                 ),
@@ -333,7 +401,7 @@ class TreeBuilder:
                     "Fall back: re-plan without it",
                     memory=True,
                     children=[
-                        MarkTried("Not seen either", ctx=ctx),
+                        MarkTried("Not seen either"),
                         self.plan_and_guide("Plan and guide for another landmark"),
                         self.point_and_check("Point at the new landmark"),
                     ],
@@ -343,7 +411,6 @@ class TreeBuilder:
 
     def point_and_explain(self) -> Sequence:
         """The paper's task: plan, guide if needed, point until seen, give the route."""
-        ctx = self.ctx
         return Sequence(
             "Point and explain",
             memory=True,
@@ -354,20 +421,21 @@ class TreeBuilder:
                     "Route if needed",
                     skip_when=Check(
                         "Landmark is the destination?",
-                        ctx=ctx,
                         predicate=lambda b: not needs_route(b),
+                        reads=ROUTE_READS,
                         because="no directions beyond the pointed landmark",
                     ),
                     step=Sequence(
                         "Give the route",
                         memory=True,
                         children=[
-                            SetPhase("route", ctx=ctx),
+                            SetPhase("route"),
                             self.point_along_the_way(),
                             self.say(
                                 "Say the route",
                                 "route",
                                 lambda b: route_text(b),
+                                reads=ROUTE_READS,
                                 route_of=route_of,
                             ),
                         ],
@@ -379,7 +447,6 @@ class TreeBuilder:
     def point_along_the_way(self) -> Behaviour:
         """Best effort: when the computed directions turn near a landmark both see, point at
         it too, from the same placement, and anchor that turn on it in the words."""
-        c, ctx = self.config, self.ctx
         return FailureIsSuccess(
             "Second landmark (if it helps)",
             Sequence(
@@ -387,21 +454,17 @@ class TreeBuilder:
                 memory=True,
                 children=[
                     ChooseSecondLandmark(
-                        "Landmark near the first turn?", ctx=ctx, directions_of=plain_directions
+                        "Landmark near the first turn?",
+                        directions_of=plain_directions,
+                        reads=ROUTE_READS,
                     ),
                     Say(
                         "Say: and that one",
-                        ctx=ctx,
                         act="point",
                         compose=lambda b: (second_point_words(b), b.get("second_landmark"), None),
+                        reads=ROUTE_READS,
                     ),
-                    PointAt(
-                        "Point at the second landmark",
-                        ctx=ctx,
-                        hold_s=c.point_hold_s,
-                        margin_s=c.gesture_margin_s,
-                        key="second_landmark",
-                    ),
+                    self.point_at("Point at the second landmark", key="second_landmark"),
                 ],
             ),
         )
@@ -410,49 +473,53 @@ class TreeBuilder:
         """Guiding all the way (§IV: the continuity between pointing and accompanying): when no
         placement works or the visitor still has not seen the landmark, walk them to the
         destination, at most ``accompany_max_m`` of walk from where the robot is."""
-        c, ctx = self.config, self.ctx
+        c = self.config
         return Sequence(
             "Walk the visitor there",
             memory=True,
             children=[
                 Check(
                     "Pointing gave up?",
-                    ctx=ctx,
                     predicate=pointing_gave_up,
+                    reads=GAVE_UP_READS,
                     because="no placement, or the landmark not seen after the fallbacks",
                 ),
-                NoteFailure("Why pointing failed", ctx=ctx),
+                NoteFailure("Why pointing failed"),
                 Check(
                     "Near enough to walk there?",
-                    ctx=ctx,
                     predicate=lambda b: walk_allowed(b, c.accompany_max_m),
+                    reads=WALK_READS,
                     because=f"a walk of at most {c.accompany_max_m:g} m to the destination",
                 ),
-                SetPhase("guiding", ctx=ctx),
+                SetPhase("guiding"),
                 self.say(
                     "Offer to walk there",
                     "ask_to_follow",
                     lambda b: f"Let me walk you to {destination_words(b)}: please come with me.",
+                    reads=DESTINATION_READS,
                     target_of=destination_pose,
+                    target_reads=DESTINATION_READS,
                 ),
-                WaitForAnswer(
+                self.answer(
                     "Will you come?",
-                    ctx=ctx,
                     outcomes={"yes": Status.SUCCESS, "no": Status.FAILURE},
                     timeout_s=c.follow_answer_timeout_s,
-                    on_timeout=Status.SUCCESS,
                     failure_reason="the visitor declined to be walked there",
+                    silence_goes_on=True,
                 ),
                 Parallel(
                     "Walk together",
                     policy=ParallelPolicy.SuccessOnAll(synchronise=True),
                     children=[
-                        self.move_to("Robot to the destination", destination_pose),
+                        self.move_to(
+                            "Robot to the destination", destination_pose, reads=DESTINATION_READS
+                        ),
                         self.visitor_follows(
                             "Visitor reaches the destination",
                             until_arrived=True,
                             timeout_s=c.accompany_timeout_s,
                             target=destination_pose,
+                            reads=DESTINATION_READS,
                         ),
                     ],
                 ),
@@ -460,40 +527,52 @@ class TreeBuilder:
                     "Here it is",
                     "arrive",
                     lambda b: f"Here we are: {destination_words(b)}.",
+                    reads=DESTINATION_READS,
                 ),
             ],
         )
 
     def return_to_base(self) -> Behaviour:
-        c, ctx = self.config, self.ctx
+        c = self.config
         return FailureIsSuccess(
             "Return (best effort)",
             Sequence(
                 "Return to base",
                 memory=True,
                 children=[
-                    SetPhase("returning", ctx=ctx),
+                    SetPhase("returning"),
                     self.optional(
                         "Drive back if needed",
                         skip_when=Check(
                             "At base, or navigation silent?",
-                            ctx=ctx,
                             predicate=lambda b: (
                                 robot_distance_m(b, _base_pose(b)) <= c.base_tolerance_m
                                 or navigation_silent(b, c.perception_lost_s)
                                 or navigation_down(b)
                             ),
+                            reads=("nav_state", "nav_state_at"),
                             because=f"within {c.base_tolerance_m:g} m of the base, no "
                             f"NavState for {c.perception_lost_s:g} s, or navigation died",
                         ),
-                        step=self.move_to("Drive to base", _base_pose),
+                        step=self.move_to("Drive to base", _base_pose, reads=()),
                     ),
                 ],
             ),
         )
 
+    def locate_both(self) -> Timeout:
+        """Wait until the visitor and the robot are both located, at most ``perception_lost_s``;
+        the reason names who is missing."""
+        lost_s = self.config.perception_lost_s
+        locate = WaitForVisitor("Locate visitor and robot", fresh_s=lost_s)
+
+        def reason(child: Behaviour) -> str:
+            missing = child.missing() if isinstance(child, WaitForVisitor) else ""
+            return f"{missing or 'the visitor or the robot'} not perceived for {lost_s:g} s"
+
+        return self.within(locate, lost_s, reason)
+
     def serve(self) -> Sequence:
-        ctx = self.ctx
         return Sequence(
             "Serve",
             memory=True,
@@ -502,19 +581,18 @@ class TreeBuilder:
                     "Acknowledge",
                     "acknowledge",
                     lambda b: f"Sure, let me show you the way to {destination_words(b)}.",
+                    reads=DESTINATION_READS,
                 ),
-                WaitForVisitor(
-                    "Locate visitor and robot", ctx=ctx, timeout_s=self.config.perception_lost_s
-                ),
+                self.locate_both(),
                 Selector(
                     "Show the way",
                     memory=True,
                     children=[self.point_and_explain(), self.accompany()],
                 ),
-                SetPhase("farewell", ctx=ctx),
+                SetPhase("farewell"),
                 self.say("Farewell", "farewell", "You're welcome, have a nice day!"),
                 self.return_to_base(),
-                FinishTask("Succeeded", ctx=ctx, outcome="succeeded"),
+                FinishTask("Succeeded", outcome="succeeded"),
             ],
         )
 
@@ -523,12 +601,12 @@ class TreeBuilder:
         the moment one dies."""
         serve = self.serve()
         peers = self.config.watched_peers
-        guard = PeersAlive("Peers alive", ctx=self.ctx, components=peers)
+        guard = PeersAlive("Peers alive", components=peers)
         return Sequence(
             "Serve with the peers up",
             memory=True,
             children=[
-                PeersAlive("Peers up?", ctx=self.ctx, components=peers, watch=False),
+                PeersAlive("Peers up?", components=peers, watch=False),
                 # the guard ticks after the task, so its reason wins when both fail in a tick
                 Parallel(
                     "Serve while the peers live",
@@ -539,12 +617,11 @@ class TreeBuilder:
         )
 
     def recover(self) -> Sequence:
-        ctx = self.ctx
         return Sequence(
             "Recover",
             memory=True,
             children=[
-                CombineFailure("Both reasons", ctx=ctx),
+                CombineFailure("Both reasons"),
                 self.say(
                     "Apologize",
                     "apologize",
@@ -552,19 +629,19 @@ class TreeBuilder:
                         "I am sorry, I cannot show you the way: "
                         f"{b.get('failure') or 'something went wrong'}."
                     ),
+                    reads=("failure",),
                 ),
                 self.return_to_base(),
-                FinishTask("Failed", ctx=ctx, outcome="failed"),
+                FinishTask("Failed", outcome="failed"),
             ],
         )
 
     def build(self) -> Parallel:
-        ctx = self.ctx
         task = Sequence(
             "Guidance task",
             memory=True,
             children=[
-                TakeRequest("Take a request", ctx=ctx, queue=self.queue),
+                TakeRequest("Take a request", queue=self.queue),
                 Selector(
                     "Serve, else recover",
                     memory=True,
@@ -575,13 +652,14 @@ class TreeBuilder:
         return Parallel(
             "Guide agent",
             policy=ParallelPolicy.SuccessOnAll(synchronise=False),
-            children=[VisitorToBlackboard("Perception to blackboard", ctx=ctx), task],
+            children=[WorldToBlackboard("World to blackboard"), task],
         )
 
 
-def build_tree(*, ctx: TaskContext, config: AgentConfig, queue: RequestQueue) -> Parallel:
-    """The root of the task tree (tick it with :func:`py_trees.trees.BehaviourTree`)."""
-    return TreeBuilder(ctx=ctx, config=config, queue=queue).build()
+def build_tree(*, config: AgentConfig, queue: RequestQueue) -> Parallel:
+    """The root of the task tree; tick it with :class:`py_trees.trees.BehaviourTree` after
+    ``setup(ctx=TaskContext(...))``."""
+    return TreeBuilder(config=config, queue=queue).build()
 
 
 def render(root: Behaviour) -> str:

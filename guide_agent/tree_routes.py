@@ -10,7 +10,7 @@ import math
 
 from behaviours.base import TaskBehaviour
 from behaviours.dialogue import landmark_words
-from guide_msgs.messages import GuidanceRequest, HumanState
+from guide_msgs.messages import GuidanceRequest, HumanState, NavState
 from svp.errors import ScenarioError, SvpError
 from svp.models import PlanResult, Pose2
 from svp.routes.directions import Directions, anchored, second_landmark_candidates
@@ -19,6 +19,17 @@ from svp.routes.words import default_wording
 from svp.scenario import RouteSpec
 
 log = logging.getLogger("guide_agent.tree")
+
+# The blackboard keys each family of functions below reads (the behaviours they are handed to
+# register them: see behaviours.base).
+#: destination_words, destination_pose
+DESTINATION_READS = ("request",)
+#: current_route, needs_route, route_text, route_of, plain_directions, second_point_words
+ROUTE_READS = ("request", "seen", "landmark", "route", "second_landmark", "visitor", "plan")
+#: walk_distance_m, walk_allowed
+WALK_READS = ("request", "nav_state")
+#: pointing_gave_up
+GAVE_UP_READS = ("failure", "last_answer")
 
 
 def _plan(b: TaskBehaviour) -> PlanResult | None:
@@ -138,7 +149,7 @@ def destination_pose(b: TaskBehaviour) -> Pose2 | None:
 def walk_distance_m(b: TaskBehaviour) -> float | None:
     """Length of the walk from where the robot is to the destination (None: unknown)."""
     request: GuidanceRequest | None = b.get("request")
-    nav = b.ctx.bus.nav_state
+    nav: NavState | None = b.get("nav_state")
     if request is None or nav is None:
         return None
     resolution = b.ctx.params.resolution_m if b.ctx.params is not None else None

@@ -147,7 +147,7 @@ def main() -> int:
         while time.monotonic() < give_up and not (
             agent.bus.nav_state is not None
             and any(r.ok is not None for r in client.liveliness().get(keys.alive(AGENT)))
-            and visitor.pub_request.matching_status
+            and getattr(visitor.pub_request.matching_status, "matching", False)
         ):
             time.sleep(0.05)
 

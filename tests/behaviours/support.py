@@ -1,7 +1,7 @@
-"""Test support for the agent's tests: Zenoh sessions on loopback, the desk scene and its
-planner, a scripted peer playing navigation, gestures and perception, and a harness that ticks
-one behaviour (or a small tree) with a real :class:`behaviours.zenoh_io.Bus`. The fixtures are
-in ``conftest.py``."""
+"""Test support: the desk scene and its planner; for the behaviour tests a scripted peer
+playing navigation, gestures and perception and a harness that ticks one behaviour (or a small
+tree) on an in-memory port (no sockets); for the agent's tests Zenoh sessions on loopback and a
+recorder. The fixtures are in ``conftest.py``."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import py_trees
 import pytest
@@ -21,13 +21,16 @@ import zenoh
 from py_trees.common import Status
 
 from behaviours.base import TaskContext
-from behaviours.zenoh_io import Bus
-from guide_agent.transport import ZenohOptions, decode, free_port, open_session
+from behaviours.perception import WorldToBlackboard
+from behaviours.port import InMemoryPort, Outbound
+from behaviours.timeout import Timeout
+from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import Keys
 from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
     HumanState,
+    Message,
     NavCancel,
     NavGoal,
     NavState,
@@ -39,6 +42,8 @@ from guide_msgs.messages import (
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY, desk_scene
+
+N = TypeVar("N", bound=py_trees.behaviour.Behaviour)
 
 
 class Net:
@@ -89,16 +94,18 @@ def shared_desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
 
 @dataclass(kw_only=True)
 class FakePeers:
-    """A scripted navigation, gesture and perception peer (one session, its own thread).
+    """A scripted navigation, gesture and perception peer on an in-memory port.
 
+    It answers commands as they are published and reports on :meth:`step` (the harness steps it
+    before every tick, as a world reporting at the tick rate would).
     ``nav_mode``: "succeed" (report succeeded ``nav_delay_s`` after a goal, robot jumps there),
     "abort" (report aborted with a detail) or "hang" (report active forever).
     ``gesture_mode``: "succeed" after hold_s / time_scale, or "hang". The visitor stands at
-    ``visitor_xy`` (tests move it). Everything received is recorded.
+    ``visitor_xy`` (tests move it). Everything received is recorded; :meth:`stop` silences it
+    (the peer died).
     """
 
-    session: zenoh.Session
-    keys: Keys
+    port: InMemoryPort
     visitor_id: str = "visitor"
     robot_xy: tuple[float, float] = BASE_XY
     visitor_xy: tuple[float, float] | None = VISITOR_XY
@@ -111,119 +118,88 @@ class FakePeers:
     cancels: list[NavCancel] = field(default_factory=list)
     gestures: list[PointGesture] = field(default_factory=list)
     said: list[Utterance] = field(default_factory=list)
+    stopped: bool = False
     _goal: tuple[NavGoal, float, str] | None = None
     _gesture_due: dict[str, float] = field(default_factory=dict)
-    _lock: threading.Lock = field(default_factory=threading.Lock)
-    _stop: threading.Event = field(default_factory=threading.Event)
-    _handles: list[Any] = field(default_factory=list)
-    _thread: threading.Thread | None = None
 
     def start(self) -> FakePeers:
-        k, s = self.keys, self.session
-        self._handles += [
-            s.declare_subscriber(k.nav_goal, self._on_goal),
-            s.declare_subscriber(k.nav_cancel, self._on_cancel),
-            s.declare_subscriber(k.gesture_point, self._on_point),
-            s.declare_subscriber(k.dialogue_say, self._on_say),
-        ]
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
+        self.port.on_publish(self._on_publish)
         return self
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        for h in self._handles:
-            h.undeclare()
-        self._handles.clear()
+        self.stopped = True
 
-    def _on_goal(self, sample: zenoh.Sample) -> None:
-        goal = decode(NavGoal, sample.payload.to_bytes(), key="goal")
-        if goal is not None:
-            with self._lock:
-                self.goals.append(goal)
-                self._goal = (goal, time.monotonic() + self.nav_delay_s, "active")
+    def _on_publish(self, _topic: Outbound, message: Message) -> None:
+        if self.stopped:
+            return
+        now = self.port.clock()
+        if isinstance(message, NavGoal):
+            self.goals.append(message)
+            self._goal = (message, now + self.nav_delay_s, "active")
+        elif isinstance(message, NavCancel):
+            self.cancels.append(message)
+            if self._goal is not None and self._goal[0].goal_id == message.goal_id:
+                self._goal = (self._goal[0], 0.0, "canceled")
+        elif isinstance(message, PointGesture):
+            self.gestures.append(message)
+            if self.gesture_mode == "succeed":
+                self._gesture_due[message.gesture_id] = now + message.hold_s / self.time_scale
+            self.port.hear(GestureState(gesture_id=message.gesture_id, status="active"))
+        elif isinstance(message, Utterance):
+            self.said.append(message)
 
-    def _on_cancel(self, sample: zenoh.Sample) -> None:
-        cancel = decode(NavCancel, sample.payload.to_bytes(), key="cancel")
-        if cancel is not None:
-            with self._lock:
-                self.cancels.append(cancel)
-                if self._goal is not None and self._goal[0].goal_id == cancel.goal_id:
-                    self._goal = (self._goal[0], 0.0, "canceled")
-
-    def _on_point(self, sample: zenoh.Sample) -> None:
-        g = decode(PointGesture, sample.payload.to_bytes(), key="point")
-        if g is not None:
-            with self._lock:
-                self.gestures.append(g)
-                if self.gesture_mode == "succeed":
-                    self._gesture_due[g.gesture_id] = time.monotonic() + g.hold_s / self.time_scale
-            self.session.put(
-                self.keys.gesture_state,
-                GestureState(gesture_id=g.gesture_id, status="active").to_bytes(),
+    def step(self) -> None:
+        """Report as the world does once per tick: the robot, gestures done, the visitor."""
+        if self.stopped:
+            return
+        now = self.port.clock()
+        nav = NavState(x=self.robot_xy[0], y=self.robot_xy[1])
+        if self._goal is not None:
+            goal, due, status = self._goal
+            if status == "active" and now >= due and self.nav_mode != "hang":
+                if self.nav_mode == "abort":
+                    status = "aborted"
+                else:
+                    status = "succeeded"
+                    self.robot_xy = (goal.x, goal.y)
+                self._goal = (goal, due, status)
+            detail = "goal off the navigation grid" if status == "aborted" else ""
+            nav = NavState(
+                x=self.robot_xy[0],
+                y=self.robot_xy[1],
+                goal_id=goal.goal_id,
+                status=status,
+                detail=detail,
             )
-
-    def _on_say(self, sample: zenoh.Sample) -> None:
-        u = decode(Utterance, sample.payload.to_bytes(), key="say")
-        if u is not None:
-            with self._lock:
-                self.said.append(u)
-
-    def _loop(self) -> None:
-        k, s = self.keys, self.session
-        while not self._stop.wait(0.02):
-            now = time.monotonic()
-            with self._lock:
-                nav = NavState(x=self.robot_xy[0], y=self.robot_xy[1])
-                if self._goal is not None:
-                    goal, due, status = self._goal
-                    if status == "active" and now >= due and self.nav_mode != "hang":
-                        if self.nav_mode == "abort":
-                            status = "aborted"
-                        else:
-                            status = "succeeded"
-                            self.robot_xy = (goal.x, goal.y)
-                        self._goal = (goal, due, status)
-                    detail = "goal off the navigation grid" if status == "aborted" else ""
-                    nav = NavState(
-                        x=self.robot_xy[0],
-                        y=self.robot_xy[1],
-                        goal_id=goal.goal_id,
-                        status=status,
-                        detail=detail,
-                    )
-                done = [gid for gid, due in self._gesture_due.items() if now >= due]
-                for gid in done:
-                    del self._gesture_due[gid]
-                visitor = self.visitor_xy
-            s.put(k.nav_state, nav.to_bytes())
-            for gid in done:
-                s.put(k.gesture_state, GestureState(gesture_id=gid, status="succeeded").to_bytes())
-            if visitor is not None:
-                human = HumanState(
+        self.port.hear(nav)
+        for gid in [gid for gid, due in self._gesture_due.items() if now >= due]:
+            del self._gesture_due[gid]
+            self.port.hear(GestureState(gesture_id=gid, status="succeeded"))
+        if self.visitor_xy is not None:
+            self.port.hear(
+                HumanState(
                     visitor_id=self.visitor_id,
-                    x=visitor[0],
-                    y=visitor[1],
+                    x=self.visitor_xy[0],
+                    y=self.visitor_xy[1],
                     eye_height_m=self.eye_height_m,
                     speed_mps=0.8,
                     stamp=time.time(),
                 )
-                s.put(k.human(self.visitor_id), human.to_bytes())
+            )
 
 
 class Harness:
-    """Ticks behaviours the way the agent does (poll the bus, then tick), for unit tests."""
+    """Ticks behaviours the way the agent does (the world reports, the first branch copies it
+    onto the blackboard, then the behaviour ticks), on an in-memory port: no sockets."""
 
-    def __init__(self, *, session: zenoh.Session, keys: Keys, desk: Desk, time_scale: float):
-        self.bus = Bus(session=session, keys=keys)
-        self.bus.open()
+    def __init__(self, *, desk: Desk, time_scale: float):
+        self.port = InMemoryPort()
+        self.peers: FakePeers | None = None
         self.executor = ThreadPoolExecutor(max_workers=1)
         self.results: list[TaskResult] = []
+        self._set_up: set[int] = set()
         self.ctx = TaskContext(
-            bus=self.bus,
+            port=self.port,
             scenario=desk.scenario,
             planner=desk.planner,
             executor=self.executor,
@@ -231,8 +207,17 @@ class Harness:
             report=self.results.append,
             time_scale=time_scale,
         )
+        self.to_blackboard = self.setup(WorldToBlackboard("World to blackboard"))
         self.bb = py_trees.blackboard.Client(name="test", namespace=self.ctx.namespace)
         self.ticks = 0
+
+    def setup(self, node: N) -> N:
+        """``node`` (and its subtree) set up with this harness's context, as the agent's
+        ``tree.setup(ctx=...)`` does."""
+        if id(node) not in self._set_up:
+            py_trees.trees.setup(node, ctx=self.ctx)
+            self._set_up.update(id(n) for n in node.iterate())
+        return node
 
     def set(self, key: str, value: object) -> None:
         self.bb.register_key(key=key, access=py_trees.common.Access.WRITE)
@@ -249,8 +234,19 @@ class Harness:
         self.set("request", req)
         return req
 
+    def answer(self, request_id: str, act: str) -> None:
+        """The visitor answers (as the dialogue would report it)."""
+        self.port.hear(VisitorAnswer.model_validate({"request_id": request_id, "act": act}))
+
+    def refresh(self) -> None:
+        """The world reports and the blackboard learns it (what precedes every tick)."""
+        if self.peers is not None:
+            self.peers.step()
+        self.to_blackboard.tick_once()
+
     def tick(self, node: py_trees.behaviour.Behaviour) -> Status:
-        self.bus.poll()
+        self.setup(node)
+        self.refresh()
         node.tick_once()
         self.ticks += 1
         return node.status
@@ -277,31 +273,22 @@ class Harness:
     def wait_for(self, predicate: Callable[[], bool], guard_s: float = 5.0) -> bool:
         give_up = time.monotonic() + guard_s
         while time.monotonic() < give_up:
-            self.bus.poll()
+            self.refresh()
             if predicate():
                 return True
             time.sleep(0.01)
         return predicate()
 
-    def wait_connected(self, guard_s: float = 5.0) -> bool:
-        """Until the peers are heard (NavState) and hear us (their subscriptions match)."""
-        k = self.bus.keys
-        return self.wait_for(
-            lambda: (
-                self.bus.nav_state is not None
-                and all(self.bus.heard_by_someone(key) for key in (k.nav_goal, k.gesture_point))
-            ),
-            guard_s=guard_s,
+    def within(
+        self, child: py_trees.behaviour.Behaviour, duration_s: float, reason: str, **kw: Any
+    ) -> Timeout:
+        """``child`` under the task's Timeout decorator (world seconds unless told otherwise)."""
+        return Timeout(
+            f"Within {duration_s:g} s", child=child, duration_s=duration_s, reason=reason, **kw
         )
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)
-        self.bus.close()
-
-
-def answer(session: zenoh.Session, keys: Keys, request_id: str, act: str) -> None:
-    reply = VisitorAnswer.model_validate({"request_id": request_id, "act": act})
-    session.put(keys.dialogue_answer, reply.to_bytes())
 
 
 class Recorder:

@@ -10,17 +10,15 @@ from svp.models import Pose2
 from tests.behaviours.support import FakePeers, Harness
 
 
-def _move(harness: Harness, *, timeout_s: float = 60.0) -> MoveTo:
-    return MoveTo(
-        "Move", ctx=harness.ctx, target=lambda b: Pose2(x=3.0, y=1.8, yaw=0.5), timeout_s=timeout_s
-    )
+def _move(harness: Harness) -> MoveTo:
+    return MoveTo("Move", target=lambda b: Pose2(x=3.0, y=1.8, yaw=0.5))
 
 
 def test_move_succeeds_when_navigation_reports_arrival(harness: Harness, peers: FakePeers) -> None:
     move = _move(harness)
     assert harness.run(move) == Status.SUCCESS
     assert [(g.x, g.y, g.yaw) for g in peers.goals] == [(3.0, 1.8, 0.5)]
-    assert harness.bus.nav_state is not None and harness.bus.nav_state.x == 3.0
+    assert harness.get("nav_state") is not None and harness.get("nav_state").x == 3.0
     assert peers.cancels == []
 
 
@@ -56,10 +54,13 @@ def test_finished_move_is_not_cancelled_when_its_parent_resets(
 
 def test_move_times_out_and_stops_the_robot(harness: Harness, peers: FakePeers) -> None:
     peers.nav_mode = "hang"
-    move = _move(harness, timeout_s=2.0)  # world seconds: 0.1 s at time scale 20
-    assert harness.run(move) == Status.FAILURE
+    move = _move(harness)
+    # world seconds: 0.1 s at time scale 20
+    bounded = harness.within(move, 2.0, "the robot did not arrive within 2 s")
+    assert harness.run(bounded) == Status.FAILURE
     assert "did not arrive within 2 s" in harness.get("failure")
     assert harness.wait_for(lambda: bool(peers.cancels))
+    assert [c.goal_id for c in peers.cancels] == [peers.goals[-1].goal_id]
 
 
 def test_silent_navigation_fails_the_move_and_stops_the_robot(
@@ -68,9 +69,7 @@ def test_silent_navigation_fails_the_move_and_stops_the_robot(
     peers.nav_mode = "hang"
     move = MoveTo(
         "Move",
-        ctx=harness.ctx,
         target=lambda b: Pose2(x=3.0, y=1.8),
-        timeout_s=600.0,
         silence_s=2.0,
     )
     harness.run(move, until=lambda: bool(peers.goals))

@@ -6,7 +6,7 @@ import time
 
 from py_trees.common import Status
 
-from behaviours.perception import VisitorFollows, VisitorToBlackboard, WaitForVisitor
+from behaviours.perception import VisitorFollows, WaitForVisitor, WorldToBlackboard
 from svp.models import PlanResult, Pose2
 from tests.behaviours.support import FakePeers, Harness
 
@@ -23,14 +23,14 @@ def _plan_to(x: float, y: float) -> PlanResult:
 
 def _follows(harness: Harness, **kw: float) -> VisitorFollows:
     return VisitorFollows(
-        "Visitor arrives", ctx=harness.ctx, until_arrived=True, tolerance_m=0.5, **kw
+        "Visitor arrives", until_arrived=True, tolerance_m=0.5, **kw
     )
 
 
 def test_visitor_state_reaches_the_blackboard(harness: Harness, peers: FakePeers) -> None:
     harness.request(visitor_id="visitor")
-    to_bb = VisitorToBlackboard("Perception", ctx=harness.ctx)
-    wait = WaitForVisitor("Locate", ctx=harness.ctx, timeout_s=5.0)
+    to_bb = WorldToBlackboard("Perception")
+    wait = WaitForVisitor("Locate", fresh_s=5.0)
     status = Status.RUNNING
     while status == Status.RUNNING:
         harness.tick(to_bb)
@@ -42,15 +42,16 @@ def test_visitor_state_reaches_the_blackboard(harness: Harness, peers: FakePeers
 
 def test_unseen_visitor_fails_the_wait_naming_them(harness: Harness, peers: FakePeers) -> None:
     harness.request(visitor_id="nobody")
-    wait = WaitForVisitor("Locate", ctx=harness.ctx, timeout_s=1.0)
-    assert harness.run(wait) == Status.FAILURE
+    wait = WaitForVisitor("Locate", fresh_s=1.0)
+    bounded = harness.within(wait, 1.0, lambda child: f"{child.missing()} not perceived for 1 s")
+    assert harness.run(bounded) == Status.FAILURE
     assert harness.get("failure") == "the visitor nobody not perceived for 1 s"
 
 
 def _watch(
     harness: Harness, node: VisitorFollows, *, move: list[tuple[float, float]], peers: FakePeers
 ) -> Status:
-    to_bb = VisitorToBlackboard("Perception", ctx=harness.ctx)
+    to_bb = WorldToBlackboard("Perception")
     status = Status.RUNNING
     for xy in move:
         peers.visitor_xy = xy

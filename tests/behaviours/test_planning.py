@@ -10,8 +10,9 @@ from dataclasses import dataclass, field
 import pytest
 from py_trees.common import Status
 
-from behaviours.perception import VisitorToBlackboard
+from behaviours.perception import WorldToBlackboard
 from behaviours.planning import PlanPlacement, visitor_model_from
+from behaviours.port import Outbound
 from guide_msgs.messages import HumanState
 from svp.models import GuideModel, PlannerParams, PlanRequest, PlanResult, VisitorModel
 from tests.behaviours.support import Desk, FakePeers, Harness
@@ -56,7 +57,7 @@ class GatedPlanner:
 
 
 def _located(harness: Harness) -> None:
-    to_bb = VisitorToBlackboard("Perception", ctx=harness.ctx)
+    to_bb = WorldToBlackboard("Perception")
     assert harness.wait_for(lambda: harness.tick(to_bb) == Status.SUCCESS and _has_visitor(harness))
 
 
@@ -76,7 +77,7 @@ def test_plan_for_the_office_guides_the_visitor_around_the_screen(
 ) -> None:
     harness.request("office")
     _located(harness)
-    plan_node = PlanPlacement("Plan", ctx=harness.ctx)
+    plan_node = PlanPlacement("Plan")
     assert harness.run(plan_node) == Status.SUCCESS
     plan: PlanResult = harness.get("plan")
     assert plan.guiding and plan.landmark == "office_sign"
@@ -93,7 +94,7 @@ def test_the_tree_keeps_ticking_while_the_planner_works(
     _with_planner(harness, planner)
     harness.request("hall")
     _located(harness)
-    plan_node = PlanPlacement("Plan", ctx=harness.ctx)
+    plan_node = PlanPlacement("Plan")
     for _ in range(5):
         assert harness.tick(plan_node) == Status.RUNNING
     planner.gate.set()
@@ -109,7 +110,7 @@ def test_planner_exception_fails_the_step_with_the_reason(
     _with_planner(harness, planner)
     harness.request("hall")
     _located(harness)
-    assert harness.run(PlanPlacement("Plan", ctx=harness.ctx)) == Status.FAILURE
+    assert harness.run(PlanPlacement("Plan")) == Status.FAILURE
     assert harness.get("failure") == "the planner failed: grid cache corrupt"
     assert not harness.get("retryable")
 
@@ -119,8 +120,14 @@ def test_a_slow_planner_times_out(harness: Harness, peers: FakePeers, desk: Desk
     _with_planner(harness, planner)
     harness.request("hall")
     _located(harness)
-    assert harness.run(PlanPlacement("Plan", ctx=harness.ctx, timeout_s=0.2)) == Status.FAILURE
+    plan_node = PlanPlacement("Plan")
+    bounded = harness.within(
+        plan_node, 0.2, "the planner took longer than 0.2 s", world_time=False
+    )
+    assert harness.run(bounded) == Status.FAILURE
     assert harness.get("failure") == "the planner took longer than 0.2 s"
+    # stopped while computing: the late result is never published as the plan
+    assert planner.requests and not harness.port.sent(Outbound.TASK_PLAN)
     planner.gate.set()
 
 
@@ -130,7 +137,7 @@ def test_preempted_plan_is_discarded(harness: Harness, peers: FakePeers, desk: D
     harness.request("hall")
     harness.set("plan", None)
     _located(harness)
-    plan_node = PlanPlacement("Plan", ctx=harness.ctx)
+    plan_node = PlanPlacement("Plan")
     assert harness.tick(plan_node) == Status.RUNNING
     plan_node.stop(Status.INVALID)
     planner.gate.set()
@@ -148,7 +155,7 @@ def test_excluded_landmarks_are_left_out_of_the_request(
     harness.request("office")
     harness.set("excluded", ["office_sign"])
     _located(harness)
-    assert harness.run(PlanPlacement("Plan", ctx=harness.ctx)) == Status.SUCCESS
+    assert harness.run(PlanPlacement("Plan")) == Status.SUCCESS
     assert [lm.name for lm in planner.requests[0].landmarks] == ["exit_sign"]
     assert harness.get("plan").landmark == "exit_sign"
 
@@ -173,11 +180,11 @@ def test_a_replan_away_from_base_measures_range_and_return_from_the_base(
     base = desk.scenario.base
     peers.robot_xy = (base.x + 1.5, base.y)
     assert harness.wait_for(
-        lambda: harness.bus.nav_state is not None and harness.bus.nav_state.x > base.x + 1.0
+        lambda: harness.get("nav_state") is not None and harness.get("nav_state").x > base.x + 1.0
     )
     harness.request("hall")
     _located(harness)
-    assert harness.run(PlanPlacement("Plan", ctx=harness.ctx)) == Status.SUCCESS
+    assert harness.run(PlanPlacement("Plan")) == Status.SUCCESS
     sent = planner.requests[0]
     assert sent.base is not None and (sent.base.x, sent.base.y) == (base.x, base.y)
     assert sent.guide.x == pytest.approx(base.x + 1.5)

@@ -1,4 +1,5 @@
-"""Zenoh plumbing for behaviours: subscriptions polled from the tick thread, typed publishing.
+"""The agent's Zenoh bus: the behaviours' :class:`behaviours.port.WorldPort` over Zenoh, plus the
+guidance-request intake and the agent's own publishing (results, status).
 
 Behaviours never block a tick, so nothing here waits. Where only the latest samples matter
 (navigation, perception, gestures, answers) the Zenoh callback decodes each sample as it comes
@@ -16,12 +17,12 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import zenoh
 from pydantic import BaseModel
 
+from behaviours.port import Heard, LatestValues, Outbound
 from guide_agent.transport import decode
 from guide_msgs.keys import Keys
 from guide_msgs.messages import (
@@ -39,8 +40,6 @@ M = TypeVar("M", bound=BaseModel)
 
 #: Capacity of the ring buffers of latest-value keys (10 Hz streams polled at >= 10 Hz).
 RING_CAPACITY = 64
-#: Visitors remembered at once (the least recently perceived are forgotten first).
-MAX_HUMANS = 64
 #: Capacity of the FIFO of guidance requests; a burst beyond it waits in Zenoh's own buffers.
 REQUEST_FIFO_CAPACITY = 1024
 
@@ -111,80 +110,67 @@ class Inbox(Generic[M]):
         self._cb = self._fifo = None
 
 
-@dataclass
-class TimedAnswer:
-    """A visitor answer and the order it arrived in (so a question only sees later answers)."""
-
-    seq: int
-    answer: VisitorAnswer
-
-
 class Bus:
     """What the agent hears and says over Zenoh, refreshed once per tick by :meth:`poll`.
 
-    Behaviours read the latest navigation state, human states, gesture states and answers from
-    here and publish through :meth:`put`. ``clock`` is monotonic seconds.
-    """
+    As a :class:`behaviours.port.WorldPort`: :meth:`heard` is the latest navigation state,
+    human states, gesture states and answers as of the last poll, and :meth:`publish` sends a
+    behaviour's command on its key. ``clock`` is monotonic seconds."""
 
     def __init__(
         self, *, session: zenoh.Session, keys: Keys, clock: Callable[[], float] = time.monotonic
     ) -> None:
         self.session = session
         self.keys = keys
-        self.clock = clock
-        self.nav_state: NavState | None = None
-        self.nav_state_at: float | None = None
-        self.humans: dict[str, tuple[HumanState, float]] = {}
-        self.gestures: dict[str, GestureState] = {}
-        self.answers: deque[TimedAnswer] = deque(maxlen=256)
-        self._next_seq = 0
+        self._clock = clock
+        self._latest = LatestValues()
+        self._heard = Heard(at=clock())
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._inboxes: list[Inbox[BaseModel]] = []
-        self._nav: Inbox[NavState] | None = None
-        self._humans: Inbox[HumanState] | None = None
-        self._gestures: Inbox[GestureState] | None = None
-        self._answers: Inbox[VisitorAnswer] | None = None
+        self._reports: list[Inbox[BaseModel]] = []
         self.requests: Inbox[GuidanceRequest] | None = None
 
     def open(self) -> None:
         """Declare the subscriptions (the house's ``setup`` step for the whole agent)."""
         s, k = self.session, self.keys
-        self._nav = Inbox(session=s, key=k.nav_state, model=NavState)
-        self._humans = Inbox(session=s, key=k.humans, model=HumanState)
-        self._gestures = Inbox(session=s, key=k.gesture_state, model=GestureState)
-        self._answers = Inbox(session=s, key=k.dialogue_answer, model=VisitorAnswer)
+        self._reports = [
+            Inbox(session=s, key=k.nav_state, model=NavState),
+            Inbox(session=s, key=k.humans, model=HumanState),
+            Inbox(session=s, key=k.gesture_state, model=GestureState),
+            Inbox(session=s, key=k.dialogue_answer, model=VisitorAnswer),
+        ]
         self.requests = Inbox(session=s, key=k.dialogue_request, model=GuidanceRequest, ring=False)
-        self._inboxes = [self._nav, self._humans, self._gestures, self._answers, self.requests]  # type: ignore[list-item]
+        self._inboxes = [*self._reports, self.requests]  # type: ignore[list-item]
 
     def poll(self) -> None:
         """Pull everything that arrived since the last tick into the latest-value caches."""
-        if self._nav is None or self._humans is None or self._gestures is None:
+        if not self._reports:
             raise RuntimeError("Bus.poll() before Bus.open()")
-        assert self._answers is not None
-        now = self.clock()
-        for nav in self._nav.drain():
-            self.nav_state, self.nav_state_at = nav, now
-        for human in self._humans.drain():
-            self.humans[human.visitor_id] = (human, now)
-        if len(self.humans) > MAX_HUMANS:  # a public place sees many visitors over days
-            by_age = sorted(self.humans, key=lambda vid: self.humans[vid][1])
-            for vid in by_age[: len(self.humans) - MAX_HUMANS]:
-                del self.humans[vid]
-        for gesture in self._gestures.drain():
-            self.gestures[gesture.gesture_id] = gesture
-        if len(self.gestures) > 256:  # old gestures are never asked about again
-            for gid in list(self.gestures)[: len(self.gestures) - 256]:
-                del self.gestures[gid]
-        for answer in self._answers.drain():
-            self.answers.append(TimedAnswer(seq=self._next_seq, answer=answer))
-            self._next_seq += 1
+        now = self._clock()
+        for inbox in self._reports:
+            for message in inbox.drain():
+                self._latest.record(message, now)  # type: ignore[arg-type]
+        self._heard = self._latest.snapshot(now)
 
-    def next_answer_seq(self) -> int:
-        """Sequence number the next answer will get: a question asked now waits for >= this."""
-        return self._next_seq
+    # --- the port ---------------------------------------------------------------------------
+
+    def clock(self) -> float:
+        return self._clock()
+
+    def heard(self) -> Heard:
+        return self._heard
+
+    def publish(self, topic: Outbound, message: Message) -> None:
+        self.put(getattr(self.keys, topic.value), message)
+
+    # --- for the agent ----------------------------------------------------------------------
+
+    @property
+    def nav_state(self) -> NavState | None:
+        return self._heard.nav_state
 
     def human(self, visitor_id: str) -> tuple[HumanState, float] | None:
-        return self.humans.get(visitor_id)
+        return self._heard.humans.get(visitor_id)
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         """Results, utterances and commands block rather than drop when the link is congested
@@ -216,12 +202,15 @@ class Bus:
 
     def heard_by_someone(self, key: str) -> bool:
         """Whether any subscriber matches ``key`` right now (e.g. is navigation listening?)."""
-        return bool(self._publisher(key).matching_status)
+        # zenoh's stubs type matching_status as bool; it is a MatchingStatus object (always
+        # truthy): its ``matching`` field is the answer
+        return bool(getattr(self._publisher(key).matching_status, "matching", False))
 
     def close(self) -> None:
         for inbox in self._inboxes:
             inbox.close()
         self._inboxes.clear()
+        self._reports.clear()
         for pub in self._publishers.values():
             pub.undeclare()
         self._publishers.clear()

@@ -1,0 +1,34 @@
+"""Fixtures shared by the behaviour and tree tests: the desk scene, a harness on an in-memory port
+and its scripted peers (the helpers live in ``tests/behaviours/support.py``)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from tests.behaviours.support import Desk, FakePeers, Harness, shared_desk
+
+
+@pytest.fixture(scope="session")
+def desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
+    return shared_desk(tmp_path_factory)
+
+
+@pytest.fixture
+def harness(desk: Desk) -> Iterator[Harness]:
+    h = Harness(desk=desk, time_scale=20.0)
+    try:
+        yield h
+    finally:
+        h.close()
+
+
+@pytest.fixture
+def peers(harness: Harness) -> Iterator[FakePeers]:
+    p = FakePeers(port=harness.port).start()
+    harness.peers = p
+    try:
+        yield p
+    finally:
+        p.stop()
