@@ -33,13 +33,8 @@ from guide_agent.dialogue import check_answers, format_utterance, wait_for_token
 from guide_agent.options import LEAF_LISTEN
 from guide_agent.places import PlaceMatcher
 from guide_agent.signals import stop_on_signals
-from guide_agent.sim import (
-    FollowPolicy,
-    WorldConfig,
-    load_scenario_or_fail,
-    visitor_model,
-    visitor_start,
-)
+from guide_agent.sim.config import WorldConfig, load_scenario_or_fail, visitor_model
+from guide_agent.sim.motion import FollowPolicy, visitor_start
 from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import AGENT, SIM, Keys
 from guide_msgs.messages import (

@@ -15,7 +15,8 @@ import zenoh
 from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue
-from guide_agent.sim import World, WorldConfig
+from guide_agent.sim.config import WorldConfig
+from guide_agent.sim.node import World
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult
 from svp.models import PlanRequest, PlanResult, Point2

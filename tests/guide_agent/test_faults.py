@@ -21,7 +21,8 @@ import pytest
 from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
-from guide_agent.sim import World, WorldConfig
+from guide_agent.sim.config import WorldConfig
+from guide_agent.sim.node import World
 from guide_msgs.keys import SIM, Keys
 from svp.models import PlanRequest, PlanResult, Point2
 from svp.planner import Planner

@@ -17,7 +17,7 @@ import pytest
 from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue
 from guide_agent.places import PlaceMatcher
-from guide_agent.sim import WorldConfig, load_navgrid
+from guide_agent.sim.config import WorldConfig, load_navgrid
 from svp.models import PlannerParams
 from svp.navgrid import NavGrid
 from svp.planner import Planner

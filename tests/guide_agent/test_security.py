@@ -25,7 +25,8 @@ from cryptography.x509.oid import NameOID
 from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
-from guide_agent.sim import World, WorldConfig
+from guide_agent.sim.config import WorldConfig
+from guide_agent.sim.node import World
 from guide_agent.transport import ZenohOptions, open_session
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, VisitorAnswer

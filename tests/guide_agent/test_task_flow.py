@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from guide_agent.config import AgentConfig
-from guide_agent.sim import WorldConfig, load_navgrid
+from guide_agent.sim.config import WorldConfig, load_navgrid
 from svp.models import PlannerParams
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
