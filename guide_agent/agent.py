@@ -226,6 +226,14 @@ class GuideAgent:
         except Exception as exc:
             log.exception("tick failed")
             try:
+                # a request the tree took in this very tick is in service too: it must not
+                # vanish with the tick (the safety net below runs only after a tick succeeds)
+                current = self._current_request()
+                if current is not None and current is not self._in_service:
+                    self._switch_service(current)
+            except Exception:
+                log.exception("finding the request in service after a failed tick")
+            try:
                 self.root.stop(Status.INVALID)
             except Exception:
                 log.exception("stopping the tree after a failed tick")

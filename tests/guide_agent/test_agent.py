@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from py_trees.common import Status
 
 from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
@@ -427,5 +428,32 @@ def test_a_bug_in_a_tick_fails_that_task_only(system: Callable[..., System], des
     assert failed.outcome == "failed"
     assert failed.reason is not None and failed.reason.startswith("internal error: KeyError")
     assert [u.act for u in d.transcript if u.request_id == failed.request_id][-1] == "apologize"
+    assert served.outcome == "succeeded"
+    assert len(s.recorder.on("task/result")) == 2
+
+
+def test_a_tick_that_fails_as_the_request_is_taken_still_answers_it(
+    system: Callable[..., System], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The tree takes the request and the same tick raises: the agent has not yet noticed the
+    request is in service, and it must still get its one TaskResult."""
+    from behaviours.task import TakeRequest
+
+    taken = TakeRequest.update
+    calls: list[str] = []
+
+    def take_then_fail(self: TakeRequest) -> Any:
+        status = taken(self)
+        if status == Status.SUCCESS and not calls:
+            calls.append(self.get("request").request_id)
+            raise RuntimeError("injected fault right after taking the request")
+        return status
+
+    monkeypatch.setattr(TakeRequest, "update", take_then_fail)
+    s = system()
+    d = s.serve(["hall", "hall"])
+    failed, served = d.results
+    assert calls == [failed.request_id]
+    assert failed.outcome == "failed" and "injected fault" in (failed.reason or "")
     assert served.outcome == "succeeded"
     assert len(s.recorder.on("task/result")) == 2
