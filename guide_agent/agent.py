@@ -424,6 +424,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--print-tree", action="store_true", help="print the behaviour tree and exit"
     )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write one MCAP file per task into DIR (Foxglove; guide-agent replay FILE)",
+    )
     add_zenoh_arguments(parser, default_listen=DEFAULT_LISTEN)
 
 
@@ -441,6 +448,10 @@ def run(args: argparse.Namespace) -> int:
 
         scenario = load_scenario(args.scenario)
         planner = Planner(scenario, cache_dir=args.cache_dir)
+        if args.record is not None and not args.print_tree:
+            from guide_agent.recording.recorder import prepare_directory
+
+            prepare_directory(args.record)
     except (SvpError, ValueError, OSError) as exc:
         print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
@@ -459,10 +470,19 @@ def run(args: argparse.Namespace) -> int:
         agent = GuideAgent(
             scenario=scenario, session=session, keys=keys, planner=planner, config=config
         )
+        recorder = None
+        if args.record is not None:  # listens before the agent speaks, stops after it
+            from guide_agent.recording.recorder import start_recorder
+
+            recorder = start_recorder(
+                session=session, keys=keys, scenario=scenario, directory=args.record
+            )
         agent.start()
         try:
             while not stop.wait(0.5):
                 pass
         finally:
             agent.stop()
+            if recorder is not None:
+                recorder.stop()
     return 0

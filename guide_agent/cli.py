@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("guide_agent.sim.command", "simulated perception, navigation and gestures"),
     "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
+    "replay": ("guide_agent.recording.replay", "the timeline of a recorded task (MCAP file)"),
 }
 
 

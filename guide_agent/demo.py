@@ -22,6 +22,7 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -61,6 +62,8 @@ log = logging.getLogger(__name__)
 DEFAULT_TIME_SCALE = 4.0
 #: Wall seconds a child gets to stop after SIGINT before it is killed.
 STOP_GRACE_S = 5.0
+#: Wall seconds the agent gets to close a task's recording after its result.
+RECORDING_WAIT_S = 10.0
 #: Wall seconds the agent and the sim get to come up (they load the scenario and its grids).
 STARTUP_TIMEOUT_S = 60.0
 
@@ -96,12 +99,14 @@ class Timeline:
         """Lines for one sample (often none); never raises on a bad payload."""
         suffix = key[len(self.keys.prefix) + 1 :] if key.startswith(self.keys.prefix) else key
         try:
-            events = self._describe(suffix, payload)
+            events = self.describe(suffix, payload)
         except ValueError as exc:  # pydantic's ValidationError included
             events = [f"malformed payload on {suffix}: {str(exc).splitlines()[0]}"]
         return [f"{self.stamp(now)}  {e}" for e in events]
 
-    def _describe(self, key: str, payload: bytes) -> list[str]:
+    def describe(self, key: str, payload: bytes) -> list[str]:
+        """Lines for one payload on a key suffix (``dialogue/say``), no stamp; a bad payload
+        raises ValueError (``guide-agent replay`` reads recordings with this too)."""
         if key == "dialogue/request":
             r = GuidanceRequest.model_validate_json(payload)
             self.requests[r.request_id] = r
@@ -369,7 +374,8 @@ class Demo:
             sim_argv += ["--visitor-preset", a.visitor_preset]
         if a.visitor_start:
             sim_argv += ["--visitor-start", *(f"{v:g}" for v in a.visitor_start)]
-        self.spawn("agent", ["run", str(scenario.root), *scale, *common])
+        record = self._record_argv()  # the agent records each task (MCAP)
+        self.spawn("agent", ["run", str(scenario.root), *scale, *record, *common])
         self.spawn("sim", sim_argv)
         with stop_on_signals() as stopped:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -419,6 +425,7 @@ class Demo:
                     self.say(line)
             ok = all(r.outcome == "succeeded" for r in timeline.results)
             self._write_pictures(scenario, timeline.plans)
+            self._say_recordings(timeline.results)
             self.say(
                 f"{timeline.stamp()}  {'task succeeded' if ok else 'task did not succeed'} "
                 f"({', '.join(r.outcome for r in timeline.results)})"
@@ -429,13 +436,44 @@ class Demo:
                 self.say(f"logs kept in {self.log_dir}")
             return 0 if ok else 1
 
+    @cached_property
+    def pictures_root(self) -> Path:
+        """``--pictures-dir``, else a new temporary folder (made once, on first use)."""
+        if self.args.pictures_dir is not None:
+            return Path(self.args.pictures_dir)
+        return Path(tempfile.mkdtemp(prefix="guide-demo-pictures-"))
+
+    @cached_property
+    def record_dir(self) -> Path:
+        """Where the agent records each task: ``--record-dir``, else next to the pictures."""
+        if self.args.record_dir is not None:
+            return Path(self.args.record_dir)
+        return self.pictures_root / "recordings"
+
+    def _record_argv(self) -> list[str]:
+        return [] if self.args.no_record else ["--record", str(self.record_dir)]
+
+    def _say_recordings(self, results: list[TaskResult]) -> None:
+        """Where each task was recorded (the agent closes a file just after the result)."""
+        if self.args.no_record or not results:
+            return
+        from guide_agent.recording.files import wait_for_recordings
+
+        ids = [r.request_id for r in results]
+        found = wait_for_recordings(self.record_dir, ids, timeout_s=RECORDING_WAIT_S)
+        for rid, paths in found.items():
+            if not paths:
+                self.say(f"no recording of [{rid}] in {self.record_dir}")
+            for path in paths:
+                self.say(f"recording of [{rid}]: {path} (guide-agent replay {path})")
+
     def _write_pictures(self, scenario: Scenario, plans: list[TaskPlan]) -> None:
         """Pictures of every plan the agent made (top-down plan, both agents' views)."""
         if self.args.no_pictures or not plans:
             return
         from svp.pictures.write import write_plan_pictures
 
-        root = self.args.pictures_dir or Path(tempfile.mkdtemp(prefix="guide-demo-pictures-"))
+        root = self.pictures_root
         for i, plan in enumerate(plans, start=1):
             out_dir = Path(root) / f"plan-{i}"
             try:
@@ -507,6 +545,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="where to write each task's plan pictures (default: a new temporary folder)",
     )
     parser.add_argument("--no-pictures", action="store_true", help="write no pictures")
+    parser.add_argument(
+        "--record-dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="where the agent records each task as an MCAP file (default: "
+        "<pictures dir>/recordings)",
+    )
+    parser.add_argument("--no-record", action="store_true", help="record no MCAP files")
     parser.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
 
 

@@ -75,6 +75,16 @@ def test_demo_guides_points_and_exits_0(hall: Hall, tmp_path: Path) -> None:
     plan_png = pictures / "plan-1" / "plan.png"
     assert "pictures of plan 1 [" in out and str(plan_png) in out
     assert plan_png.read_bytes().startswith(b"\x89PNG") and plan_png.stat().st_size > 20_000
+    # the task is recorded next to the pictures (an MCAP file), and the demo says where
+    [recording] = sorted((pictures / "recordings").glob("*.mcap"))
+    assert "recording of [" in out and str(recording) in out
+    from mcap.reader import make_reader
+
+    with recording.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    topics = {c.topic for c in summary.channels.values()}
+    assert {f"guide/{robot}/dialogue/say", f"guide/{robot}/scene/building"} <= topics
 
 
 def test_demo_exits_1_when_the_visitor_will_not_follow(hall: Hall) -> None:
@@ -91,9 +101,11 @@ def test_demo_exits_1_when_the_visitor_will_not_follow(hall: Hall) -> None:
         robot,
         "--timeout-s",
         "60",
+        "--no-record",
     )
     assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
     assert "RESULT failed" in proc.stdout
+    assert "recording of" not in proc.stdout
     assert processes_with(f"--robot {robot}") == []
 
 
