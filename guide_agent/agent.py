@@ -42,7 +42,7 @@ from behaviours.task import Check, RequestQueue
 from guide_agent.bus import Bus
 from guide_agent.config import AgentConfig, config_from_args
 from guide_agent.health import PeerWatch
-from guide_agent.ledger import ResultLedger
+from guide_agent.ledger import LedgerError, ResultLedger
 from guide_agent.places import PlaceMatcher
 from guide_agent.plan_service import PlanService, served_resolutions_m
 from guide_agent.signals import stop_on_signals
@@ -68,7 +68,10 @@ class GuideAgent:
         keys: Keys,
         planner: PlannerApi,
         config: AgentConfig | None = None,
+        ledger_path: Path | None = None,
     ) -> None:
+        """``ledger_path``: the sqlite file of the result ledger, so results survive a restart
+        (None: in memory; ``guide-agent run`` always gives one)."""
         self.scenario = scenario
         self.session = session
         self.keys = keys
@@ -79,7 +82,12 @@ class GuideAgent:
         self.places = PlaceMatcher.from_scenario(scenario)  # what visitors call destinations
         self._plan_executor = PlanWorkers(name="agent-plan")
         self._wake = threading.Event()  # a request, an answer or a peer change: tick now
-        self.peers = PeerWatch(session=session, keys=keys, on_change=self._wake.set)
+        self.peers = PeerWatch(
+            session=session,
+            keys=keys,
+            on_change=self._wake.set,
+            grace_s={c: g / self.config.time_scale for c, g in self.config.peer_grace_s.items()},
+        )
         self.plan_service = PlanService(
             session=session,
             keys=keys,
@@ -87,7 +95,9 @@ class GuideAgent:
             resolutions_m=served_resolutions_m(scenario, self.config.params),
             plan_timeout_s=self.config.plan_timeout_s,
         )
-        self.ledger = ResultLedger(send=self._send_result, apologize=self._apologize)
+        self.ledger = ResultLedger(
+            send=self._send_result, apologize=self._apologize, path=ledger_path
+        )
         self._namespace = f"/guide_agent_{uuid.uuid4().hex[:8]}"
         self.ctx = TaskContext(
             port=self.bus,
@@ -135,6 +145,9 @@ class GuideAgent:
         if self._thread is not None:
             return
         self.bus.open()
+        recovered = self.ledger.recover()  # requests a previous run died serving
+        if recovered:
+            log.warning("answered %d request(s) left by a previous run: failed", recovered)
         for key in (self.keys.dialogue_request, self.keys.dialogue_answer):
             self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
         self.plan_service.start()
@@ -180,6 +193,7 @@ class GuideAgent:
         self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
+        self.ledger.close()
 
     def __enter__(self) -> GuideAgent:
         self.start()
@@ -425,6 +439,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--print-tree", action="store_true", help="print the behaviour tree and exit"
     )
     parser.add_argument(
+        "--ledger",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the sqlite file where results survive a restart "
+        "(default: $XDG_STATE_HOME/svp-guide/ledger-ROBOT.sqlite; one per robot)",
+    )
+    parser.add_argument(
         "--record",
         type=Path,
         default=None,
@@ -432,6 +454,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write one MCAP file per task into DIR (Foxglove; guide-agent replay FILE)",
     )
     add_zenoh_arguments(parser, default_listen=DEFAULT_LISTEN)
+
+
+def default_ledger_path(robot: str) -> Path:
+    """Where ``guide-agent run`` keeps its ledger unless told: the user's state folder."""
+    import os
+    import re
+
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "svp-guide" / f"ledger-{re.sub(r'[^A-Za-z0-9_.-]', '_', robot)}.sqlite"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -466,10 +497,21 @@ def run(args: argparse.Namespace) -> int:
     if args.print_tree:  # the tree is built from the configuration alone: no session needed
         print(render(build_tree(config=config, queue=RequestQueue(config.queue_size))))
         return 0
+    ledger_path = args.ledger or default_ledger_path(args.robot)
     with stop_on_signals() as stop, open_session(zenoh_options(args)) as session:
-        agent = GuideAgent(
-            scenario=scenario, session=session, keys=keys, planner=planner, config=config
-        )
+        try:
+            agent = GuideAgent(
+                scenario=scenario,
+                session=session,
+                keys=keys,
+                planner=planner,
+                config=config,
+                ledger_path=ledger_path,
+            )
+        except LedgerError as exc:
+            print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
+        log.info("result ledger: %s", ledger_path)
         recorder = None
         if args.record is not None:  # listens before the agent speaks, stops after it
             from guide_agent.recording.recorder import start_recorder

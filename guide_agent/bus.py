@@ -17,12 +17,18 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 import zenoh
 from pydantic import BaseModel
 
 from behaviours.port import Heard, LatestValues, Outbound
+from guide_agent.delivery import (
+    DEFAULT_DELIVERY,
+    DeliveryConfig,
+    reliable_publisher,
+    reliable_subscriber,
+)
 from guide_agent.transport import decode
 from guide_msgs.keys import Keys
 from guide_msgs.messages import (
@@ -48,10 +54,19 @@ class Inbox(Generic[M]):
     """One subscription whose samples the tick thread pulls with :meth:`drain`.
 
     ``ring``: decoded on arrival, the latest ``RING_CAPACITY`` valid ones kept; else a FIFO
-    channel decoded at drain time. ``received`` counts samples, ``dropped`` malformed ones."""
+    channel decoded at drain time. ``reliable``: through an AdvancedSubscriber (history and
+    recovery across link drops, guide_agent/delivery.py). ``received`` counts samples,
+    ``dropped`` malformed ones."""
 
     def __init__(
-        self, *, session: zenoh.Session, key: str, model: type[M], ring: bool = True
+        self,
+        *,
+        session: zenoh.Session,
+        key: str,
+        model: type[M],
+        ring: bool = True,
+        reliable: bool = False,
+        delivery: DeliveryConfig = DEFAULT_DELIVERY,
     ) -> None:
         self.key = key
         self.model = model
@@ -59,14 +74,20 @@ class Inbox(Generic[M]):
         self.dropped = 0
         self._lock = threading.Lock()
         self._ring: deque[M] = deque(maxlen=RING_CAPACITY)
-        self._fifo: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]] | None = None
-        self._cb: zenoh.Subscriber[None] | None = None
-        if ring:
-            self._cb = session.declare_subscriber(key, self._on_sample)
+        self._fifo: Any = None  # a (advanced) subscriber with a FIFO handler: try_recv()
+        self._cb: Any = None  # a (advanced) subscriber with a callback
+        handler: Any = (
+            self._on_sample if ring else zenoh.handlers.FifoChannel(REQUEST_FIFO_CAPACITY)
+        )
+        declared: Any
+        if reliable:
+            declared = reliable_subscriber(session, key, handler, config=delivery)
         else:
-            self._fifo = session.declare_subscriber(
-                key, zenoh.handlers.FifoChannel(REQUEST_FIFO_CAPACITY)
-            )
+            declared = session.declare_subscriber(key, handler)
+        if ring:
+            self._cb = declared
+        else:
+            self._fifo = declared
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         """Zenoh thread: decode now (one log line per malformed payload), keep the valid."""
@@ -115,14 +136,26 @@ class Bus:
 
     As a :class:`behaviours.port.WorldPort`: :meth:`heard` is the latest navigation state,
     human states, gesture states and answers as of the last poll, and :meth:`publish` sends a
-    behaviour's command on its key. ``clock`` is monotonic seconds."""
+    behaviour's command on its key. ``clock`` is monotonic seconds.
+
+    Delivery (INTERFACES.md): ``dialogue/say``, ``task/status`` and ``task/result`` go out
+    through AdvancedPublishers and ``dialogue/request`` and ``dialogue/answer`` come in through
+    AdvancedSubscribers, so a link that drops for a few seconds loses nothing."""
 
     def __init__(
-        self, *, session: zenoh.Session, keys: Keys, clock: Callable[[], float] = time.monotonic
+        self,
+        *,
+        session: zenoh.Session,
+        keys: Keys,
+        clock: Callable[[], float] = time.monotonic,
+        delivery: DeliveryConfig = DEFAULT_DELIVERY,
     ) -> None:
         self.session = session
         self.keys = keys
+        self.delivery = delivery
         self._clock = clock
+        self._reliable_keys = (keys.dialogue_say, keys.task_status, keys.task_result)
+        self._reliable: dict[str, Any] = {}
         self._latest = LatestValues()
         self._heard = Heard(at=clock())
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -137,9 +170,24 @@ class Bus:
             Inbox(session=s, key=k.nav_state, model=NavState),
             Inbox(session=s, key=k.humans, model=HumanState),
             Inbox(session=s, key=k.gesture_state, model=GestureState),
-            Inbox(session=s, key=k.dialogue_answer, model=VisitorAnswer),
+            Inbox(
+                session=s,
+                key=k.dialogue_answer,
+                model=VisitorAnswer,
+                reliable=True,
+                delivery=self.delivery,
+            ),
         ]
-        self.requests = Inbox(session=s, key=k.dialogue_request, model=GuidanceRequest, ring=False)
+        self.requests = Inbox(
+            session=s,
+            key=k.dialogue_request,
+            model=GuidanceRequest,
+            ring=False,
+            reliable=True,
+            delivery=self.delivery,
+        )
+        for key in self._reliable_keys:  # declared now: late subscribers find them at once
+            self._reliable[key] = reliable_publisher(s, key, config=self.delivery)
         self._inboxes = [*self._reports, self.requests]  # type: ignore[list-item]
 
     def poll(self) -> None:
@@ -179,8 +227,6 @@ class Bus:
         if pub is None:
             k = self.keys
             must_arrive = key in (
-                k.task_result,
-                k.dialogue_say,
                 k.nav_goal,
                 k.nav_cancel,
                 k.gesture_point,
@@ -197,11 +243,19 @@ class Bus:
         return pub
 
     def put(self, key: str, message: Message) -> None:
-        """Publish one message as JSON (a declared publisher per key, reused)."""
-        self._publisher(key).put(message.to_bytes())
+        """Publish one message as JSON (a declared publisher per key, reused; the reliable
+        keys through their AdvancedPublisher)."""
+        reliable = self._reliable.get(key)
+        if reliable is not None:
+            reliable.put(message.to_bytes())
+        else:
+            self._publisher(key).put(message.to_bytes())
 
     def heard_by_someone(self, key: str) -> bool:
-        """Whether any subscriber matches ``key`` right now (e.g. is navigation listening?)."""
+        """Whether any subscriber matches ``key`` right now (e.g. is navigation listening?);
+        plain keys only (an AdvancedPublisher's subscribers get its history anyway)."""
+        if key in self._reliable_keys:
+            raise ValueError(f"{key} is published reliably: no matching status to ask")
         # zenoh's stubs type matching_status as bool; it is a MatchingStatus object (always
         # truthy): its ``matching`` field is the answer
         return bool(getattr(self._publisher(key).matching_status, "matching", False))
@@ -211,6 +265,7 @@ class Bus:
             inbox.close()
         self._inboxes.clear()
         self._reports.clear()
-        for pub in self._publishers.values():
+        for pub in [*self._publishers.values(), *self._reliable.values()]:
             pub.undeclare()
         self._publishers.clear()
+        self._reliable.clear()

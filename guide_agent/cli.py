@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
     "replay": ("guide_agent.recording.replay", "the timeline of a recorded task (MCAP file)"),
+    "router": ("guide_agent.router", "a Zenoh router between the robot and remote screens"),
 }
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError
 
 from guide_msgs.keys import DIALOGUE, SIM
 from svp.errors import condense
@@ -78,6 +78,12 @@ class AgentConfig(BaseModel):
         (SIM, DIALOGUE),
         description="Components whose liveliness token withdrawn ends the task in service "
         "failed (only once they held one).",
+    )
+    peer_grace_s: dict[str, NonNegativeFloat] = Field(
+        default_factory=lambda: {SIM: 0.0, DIALOGUE: 10.0},
+        description="World s a watched peer may be gone before it counts as dead: the sim is "
+        "on the robot (at once); the dialogue screen may be behind Wi-Fi or a router, whose "
+        "short drops delivery rides out.",
     )
     navigation_peer: str = Field(
         SIM, min_length=1, description="Component whose token stands for navigation."

@@ -374,8 +374,10 @@ class Demo:
             sim_argv += ["--visitor-preset", a.visitor_preset]
         if a.visitor_start:
             sim_argv += ["--visitor-start", *(f"{v:g}" for v in a.visitor_start)]
+        # the demo's own result ledger, not the robot's (`guide-agent run` keeps one per robot)
+        ledger = ["--ledger", str(self.log_dir / "ledger.sqlite")]
         record = self._record_argv()  # the agent records each task (MCAP)
-        self.spawn("agent", ["run", str(scenario.root), *scale, *record, *common])
+        self.spawn("agent", ["run", str(scenario.root), *scale, *record, *ledger, *common])
         self.spawn("sim", sim_argv)
         with stop_on_signals() as stopped:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S

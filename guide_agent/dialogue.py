@@ -26,6 +26,7 @@ from typing import Any
 
 import zenoh
 
+from guide_agent.delivery import reliable_publisher, reliable_subscriber
 from guide_agent.places import PlaceMatch, PlaceMatcher
 from guide_agent.transport import decode, undeclare_all
 from guide_msgs.keys import AGENT, DIALOGUE, Keys
@@ -168,8 +169,10 @@ class ScriptedDialogue:
         if self._thread is not None:
             return
         k = self.keys
-        self._handles.append(self.session.declare_subscriber(k.dialogue_say, self._on_say))
-        self._handles.append(self.session.declare_subscriber(k.task_result, self._on_result))
+        # delivery (INTERFACES.md): what the robot says and the results come through
+        # AdvancedSubscribers, so a link that drops for a few seconds loses none of them
+        self._handles.append(reliable_subscriber(self.session, k.dialogue_say, self._on_say))
+        self._handles.append(reliable_subscriber(self.session, k.task_result, self._on_result))
         self._handles.append(self.session.liveliness().declare_token(k.alive(DIALOGUE)))
         self._thread = threading.Thread(target=self._work, name="dialogue", daemon=True)
         self._thread.start()
@@ -226,15 +229,13 @@ class ScriptedDialogue:
 
     def _work(self) -> None:
         k = self.keys
-        pub_request = self.session.declare_publisher(k.dialogue_request)
-        pub_answer = self.session.declare_publisher(k.dialogue_answer)
+        # AdvancedPublishers: the agent's subscribers fetch what they missed from their cache,
+        # so a request put before the route exists (or while the link is down) still arrives
+        pub_request = reliable_publisher(self.session, k.dialogue_request)
+        pub_answer = reliable_publisher(self.session, k.dialogue_answer)
         try:
-            if not (
-                wait_for_token(
-                    self.session, k.alive(AGENT), timeout_s=self.agent_wait_s, stop=self._stop
-                )
-                and wait_for_match(pub_request, timeout_s=self.agent_wait_s, stop=self._stop)
-                and wait_for_match(pub_answer, timeout_s=self.agent_wait_s, stop=self._stop)
+            if not wait_for_token(
+                self.session, k.alive(AGENT), timeout_s=self.agent_wait_s, stop=self._stop
             ):
                 if not self._stop.is_set():
                     self.error = f"no agent listening on {k.dialogue_request}"
@@ -271,12 +272,19 @@ class ScriptedDialogue:
             pub_request.undeclare()
             pub_answer.undeclare()
 
-    def _serve(self, request: GuidanceRequest, pub_answer: zenoh.Publisher) -> bool:
+    def _mine(self, request_id: str) -> bool:
+        """Whether this dialogue sent ``request_id`` (history brings other visitors' too)."""
+        with self._lock:
+            return any(r.request_id == request_id for r in self.sent)
+
+    def _serve(self, request: GuidanceRequest, pub_answer: Any) -> bool:
         """Answer the robot until this request's result comes; False when stopped."""
         while True:
             event = self._events.get()
             if event is None:
                 return False
+            if not self._mine(event.request_id):
+                continue  # another visitor's (or an earlier robot's) words, from history
             if isinstance(event, TaskResult):
                 self._emit(format_result(event))
                 if event.request_id == request.request_id:
@@ -306,7 +314,7 @@ class ScriptedDialogue:
                 event = self._events.get(timeout=left)
             except queue.Empty:
                 return
-            if isinstance(event, Utterance):
+            if isinstance(event, Utterance) and self._mine(event.request_id):
                 with self._lock:
                     self.transcript.append(event)
                 self._emit(format_utterance(event))
@@ -347,6 +355,7 @@ def run_interactive(
     ``matcher`` the words are resolved first; words matching no destination are not sent: the
     closest destinations are offered ("did you mean ...?") and the visitor asked again."""
     pending: dict[str, Utterance] = {}
+    mine: set[str] = set()  # history brings other visitors' words too
     lock = threading.Lock()
     out_lock = threading.Lock()  # callbacks run on several Zenoh threads
 
@@ -357,8 +366,9 @@ def run_interactive(
 
     def on_say(sample: zenoh.Sample) -> None:
         u = decode(Utterance, sample.payload.to_bytes(), key=str(sample.key_expr))
-        if u is None:
-            return
+        with lock:
+            if u is None or u.request_id not in mine:
+                return
         if u.act in ("check_seen", "ask_to_follow"):
             with lock:
                 pending["question"] = u
@@ -369,23 +379,20 @@ def run_interactive(
 
     def on_result(sample: zenoh.Sample) -> None:
         r = decode(TaskResult, sample.payload.to_bytes(), key=str(sample.key_expr))
-        if r is not None:
-            with lock:
-                pending.clear()
-            emit(format_result(r), _PROMPT)
+        with lock:
+            if r is None or r.request_id not in mine:
+                return
+            pending.clear()
+        emit(format_result(r), _PROMPT)
 
     handles: list[Any] = [
-        session.declare_subscriber(keys.dialogue_say, on_say),
-        session.declare_subscriber(keys.task_result, on_result),
+        reliable_subscriber(session, keys.dialogue_say, on_say),
+        reliable_subscriber(session, keys.task_result, on_result),
         session.liveliness().declare_token(keys.alive(DIALOGUE)),
     ]
-    pub_request = session.declare_publisher(keys.dialogue_request)
-    pub_answer = session.declare_publisher(keys.dialogue_answer)
-    never = threading.Event()
-    if not (
-        wait_for_token(session, keys.alive(AGENT), timeout_s=agent_wait_s)
-        and wait_for_match(pub_request, timeout_s=agent_wait_s, stop=never)
-    ):
+    pub_request = reliable_publisher(session, keys.dialogue_request)
+    pub_answer = reliable_publisher(session, keys.dialogue_answer)
+    if not wait_for_token(session, keys.alive(AGENT), timeout_s=agent_wait_s):
         print(f"dialogue: no agent on {keys.prefix} yet; asking anyway", file=sys.stderr)
     emit(_PROMPT)
     n = 0
@@ -421,6 +428,8 @@ def run_interactive(
                 visitor_id=visitor_id,
                 destination=destination,
             )
+            with lock:
+                mine.add(request.request_id)
             pub_request.put(request.to_bytes())
     finally:
         pub_request.undeclare()

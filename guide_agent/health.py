@@ -5,6 +5,11 @@ goes (a killed process within milliseconds, a frozen one after the lease), so a 
 components is all the state there is. A component counts as *down* only after it was seen alive
 and then went away: a deployment whose perception or dialogue holds no token is never judged by
 its tokens (the silence timeouts of the behaviours still apply there).
+
+A peer across a Wi-Fi link or a router (the dialogue screen) loses its token whenever the link
+drops for a moment, and delivery recovers what was said meanwhile (guide_agent/delivery.py): a
+component with a *grace* counts as down only once it has been gone for that long, and an
+absence shorter than its grace is no death at all.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import zenoh
@@ -33,7 +38,8 @@ class PeerEvent:
 
 class PeerWatch:
     """Which components hold their liveliness token now, fed by a liveliness subscriber with
-    history (so tokens declared before the agent started count too). Thread-safe: Zenoh
+    history (so tokens declared before the agent started count too). ``grace_s``: wall
+    seconds a component may be gone before it counts as down (absent: 0). Thread-safe: Zenoh
     threads write, the tick thread reads."""
 
     def __init__(
@@ -43,15 +49,18 @@ class PeerWatch:
         keys: Keys,
         on_change: Callable[[], None] = lambda: None,
         clock: Callable[[], float] = time.monotonic,
+        grace_s: Mapping[str, float] | None = None,
     ) -> None:
         self.session = session
         self.keys = keys
         self.on_change = on_change
         self.clock = clock
+        self.grace_s = dict(grace_s or {})
         self._lock = threading.Lock()
         self._alive: set[str] = set()
         self._seen: set[str] = set()
         self._down_since: dict[str, float] = {}
+        #: past absences longer than the component's grace (deaths), per component
         self._deaths: dict[str, int] = {}
         self._events: list[PeerEvent] = []
         self._sub: zenoh.Subscriber[None] | None = None
@@ -80,11 +89,12 @@ class PeerWatch:
                 if alive:
                     self._alive.add(component)
                     self._seen.add(component)
-                    self._down_since.pop(component, None)
+                    since = self._down_since.pop(component, None)
+                    if since is not None and now - since >= self._grace(component):
+                        self._deaths[component] = self._deaths.get(component, 0) + 1
                 elif component in self._alive:
                     self._alive.discard(component)
                     self._down_since[component] = now
-                    self._deaths[component] = self._deaths.get(component, 0) + 1
                 else:
                     return
                 self._events.append(PeerEvent(component, alive, now))
@@ -105,15 +115,24 @@ class PeerWatch:
         with self._lock:
             return component in self._alive
 
+    def _grace(self, component: str) -> float:
+        return self.grace_s.get(component, 0.0)
+
+    def _gone_too_long(self, component: str) -> bool:
+        """Gone now, for at least its grace (caller holds the lock)."""
+        since = self._down_since.get(component)
+        return since is not None and self.clock() - since >= self._grace(component)
+
     def down(self, component: str) -> bool:
-        """Seen alive once, gone now."""
+        """Seen alive once, gone now, for longer than its grace."""
         with self._lock:
-            return component in self._seen and component not in self._alive
+            return component in self._seen and self._gone_too_long(component)
 
     def deaths(self, component: str) -> int:
-        """How many times the component went away (a task compares before and after)."""
+        """How many times the component went away for longer than its grace, the current
+        absence included (a task compares before and after)."""
         with self._lock:
-            return self._deaths.get(component, 0)
+            return self._deaths.get(component, 0) + int(self._gone_too_long(component))
 
     def down_for_s(self, component: str) -> float | None:
         with self._lock:

@@ -1,66 +1,136 @@
-"""Exactly-once task results: every GuidanceRequest the agent accepts gets one TaskResult, and
-no result goes out for a request that was never accepted or already has its result
-(INTERFACES.md: "every GuidanceRequest gets exactly one TaskResult").
+"""Exactly-once task results that survive a restart: every GuidanceRequest the agent accepts gets
+one TaskResult, a request_id seen twice is one request, and no result goes out for a request
+that was never accepted or already has its result (INTERFACES.md).
 
 The ledger decides whether a result may go out and sends it; the agent decides which result
-(the tree's, a rejection, a failure when the task breaks or the agent stops). Kept in memory
-today; the API is the one a durable ledger needs (``accept`` may then refuse a request_id it
-already knows, and callers already drop a request it refuses)."""
+(the tree's, a rejection, a failure when the task breaks or the agent stops). With a ``path``
+it is a small sqlite database (the standard library's) that the agent writes before it acts:
+a request is recorded when accepted, its result when sent. An agent that dies mid-task and is
+started again with the same file answers every request it still owed ``failed``, "the robot
+restarted" (:meth:`ResultLedger.recover`), and knows every request_id it has seen, so a
+request replayed from a dialogue's cache is not served twice.
+
+Crash window: a result is sent, then recorded. A crash between the two (microseconds) gives
+that request a second result ("the robot restarted") after the restart; recording first would
+instead lose the result for good, which is worse for a visitor.
+"""
 
 from __future__ import annotations
 
 import logging
+import sqlite3
 import threading
-from collections import OrderedDict, deque
+import time
+from collections import deque
 from collections.abc import Callable
+from pathlib import Path
 
 from guide_msgs.messages import GuidanceRequest, TaskResult
 
 log = logging.getLogger(__name__)
+
+#: Why a request still owed when the agent starts again ends.
+RESTARTED = "the robot restarted"
+#: Finished requests remembered (for deduplication) once the ledger grows past this.
+FINISHED_KEPT = 100_000
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS requests (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    request_id TEXT NOT NULL UNIQUE,
+    request TEXT NOT NULL,
+    accepted_at REAL NOT NULL,
+    result TEXT,
+    finished_at REAL
+);
+CREATE INDEX IF NOT EXISTS owed ON requests (finished_at) WHERE finished_at IS NULL;
+"""
+
+
+class LedgerError(RuntimeError):
+    """The ledger file cannot be opened or is not a ledger (the message names the file)."""
 
 
 class ResultLedger:
     """The requests owed a TaskResult, in the order accepted, and the results sent.
 
     ``send`` publishes a result; ``apologize`` tells the visitor why their request ends
-    (``result.reason``) and is called just before ``send`` when asked for. Today every accepted
-    arrival is owed its own result, also one repeating a request_id still owed (then the
-    oldest is answered first)."""
+    (``result.reason``) and is called just before ``send`` when asked for. ``path``: the
+    sqlite file that keeps the ledger across restarts (None: in memory, for tests and
+    throwaway agents)."""
 
     def __init__(
         self,
         *,
         send: Callable[[TaskResult], None],
         apologize: Callable[[TaskResult], None],
+        path: Path | None = None,
         results_kept: int = 1000,
+        finished_kept: int = FINISHED_KEPT,
     ) -> None:
         self._send = send
         self._apologize = apologize
+        self.path = path
+        self._finished_kept = finished_kept
         self._lock = threading.Lock()
-        self._owed: list[GuidanceRequest] = []  # accepted, no result yet, oldest first
-        #: request_ids answered lately (bounded: the agent runs for days), to tell a second
-        #: result from one for a request never accepted
-        self._answered: OrderedDict[str, None] = OrderedDict()
-        self._answered_kept = 10 * results_kept
+        try:
+            if path is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(
+                ":memory:" if path is None else str(path),
+                check_same_thread=False,  # the tick thread and stop() use it, under _lock
+                isolation_level=None,  # autocommit: each write is on disk when it returns
+            )
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(_SCHEMA)
+        except (sqlite3.Error, OSError) as exc:
+            raise LedgerError(f"cannot use the result ledger {path}: {exc}") from exc
         #: the latest results sent (bounded: the agent runs for days)
         self.results: deque[TaskResult] = deque(maxlen=results_kept)
 
-    def accept(self, request: GuidanceRequest) -> bool:
-        """Owe ``request`` one TaskResult. True when it is owed one now; a caller drops a
-        request refused here (today none is)."""
+    def close(self) -> None:
         with self._lock:
-            self._owed.append(request)
-        return True
+            self._db.close()
+
+    # --- requests ----------------------------------------------------------------------------
+
+    def accept(self, request: GuidanceRequest) -> bool:
+        """Owe ``request`` one TaskResult, recorded before anything is done for it. False
+        (logged) when its request_id is known already, owed or answered: one request, one
+        result; the caller drops it."""
+        with self._lock:
+            try:
+                self._db.execute(
+                    "INSERT INTO requests (request_id, request, accepted_at) VALUES (?, ?, ?)",
+                    (request.request_id, request.model_dump_json(), time.time()),
+                )
+            except sqlite3.IntegrityError:
+                known = True
+            else:
+                known = False
+        if known:
+            log.info("request %s seen again: one request, one result", request.request_id)
+        return not known
 
     def owes(self, request_id: str) -> bool:
         """Whether a request with this id is still owed its result."""
         with self._lock:
-            return any(r.request_id == request_id for r in self._owed)
+            row = self._db.execute(
+                "SELECT 1 FROM requests WHERE request_id = ? AND finished_at IS NULL",
+                (request_id,),
+            ).fetchone()
+        return row is not None
 
     def pending(self) -> list[GuidanceRequest]:
         """The requests still owed a result, oldest first."""
         with self._lock:
-            return list(self._owed)
+            rows = self._db.execute(
+                "SELECT request FROM requests WHERE finished_at IS NULL ORDER BY seq"
+            ).fetchall()
+        return [GuidanceRequest.model_validate_json(r[0]) for r in rows]
+
+    # --- results -----------------------------------------------------------------------------
 
     def finish(self, result: TaskResult, *, apologize: bool = False) -> bool:
         """Send ``result`` (after an apology with its reason, when ``apologize``) if its request
@@ -68,24 +138,25 @@ class ResultLedger:
         a request never accepted."""
         request_id = result.request_id
         with self._lock:
-            index = next((i for i, r in enumerate(self._owed) if r.request_id == request_id), None)
-            if index is not None:
-                del self._owed[index]
-                self._answered[request_id] = None
-                self._answered.move_to_end(request_id)
-                while len(self._answered) > self._answered_kept:
-                    self._answered.popitem(last=False)
-            answered_before = index is None and request_id in self._answered
-        if index is None:
-            if answered_before:
+            row = self._db.execute(
+                "SELECT finished_at FROM requests WHERE request_id = ?", (request_id,)
+            ).fetchone()
+        if row is None or row[0] is not None:
+            if row is not None:
                 log.error("second result for %s dropped", request_id)
             else:
                 log.error("result for %s dropped: no such request was accepted", request_id)
             return False
         if apologize:
             self._apologize(result)
-        self.results.append(result)
         self._send(result)
+        with self._lock:
+            self._db.execute(
+                "UPDATE requests SET result = ?, finished_at = ? WHERE request_id = ?",
+                (result.model_dump_json(), time.time(), request_id),
+            )
+            self._prune()
+        self.results.append(result)
         log.info(
             "result %s: %s%s",
             request_id,
@@ -101,3 +172,25 @@ class ResultLedger:
             return self.finish(result)  # refused and logged
         log.info("rejected %s: %s", request.request_id, reason)
         return self.finish(result, apologize=True)
+
+    def recover(self) -> int:
+        """Answer ``failed``, "the robot restarted", every request a previous run of the agent
+        accepted and never answered (call once the result publisher is up). Returns how many."""
+        owed = self.pending()
+        for request in owed:
+            log.warning("request %s was in progress when the agent stopped", request.request_id)
+            self.finish(
+                TaskResult(request_id=request.request_id, outcome="failed", reason=RESTARTED),
+                apologize=True,
+            )
+        return len(owed)
+
+    def _prune(self) -> None:
+        """Forget the oldest finished requests beyond ``finished_kept`` (caller holds _lock)."""
+        (count,) = self._db.execute("SELECT COUNT(*) FROM requests").fetchone()
+        if count > self._finished_kept * 1.1:
+            self._db.execute(
+                "DELETE FROM requests WHERE finished_at IS NOT NULL AND seq <= "
+                "(SELECT MAX(seq) FROM requests) - ?",
+                (self._finished_kept,),
+            )

@@ -33,6 +33,13 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_listen: str 
         help="endpoint of a peer or router to connect to (repeatable)",
     )
     g.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default="peer",
+        help="peer (default) or client of a Zenoh router (guide-agent router); a client waits "
+        "for its router at start and follows it when it restarts",
+    )
+    g.add_argument(
         "--zenoh-config",
         type=Path,
         default=None,
@@ -48,8 +55,14 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
         if args.listen is not None
         else ([args._default_listen] if args._default_listen else [])
     )
+    mode = getattr(args, "mode", "peer")
+    if mode == "client":
+        listen = []  # a client only connects
     return ZenohOptions(
-        listen=tuple(listen), connect=tuple(args.connect), config_file=args.zenoh_config
+        listen=tuple(listen),
+        connect=tuple(args.connect),
+        config_file=args.zenoh_config,
+        mode=mode,
     )
 
 
@@ -59,6 +72,9 @@ def connect_options(args: argparse.Namespace) -> ZenohOptions:
     options = zenoh_options(args)
     if not options.connect and args.listen is None and args.zenoh_config is None:
         options = ZenohOptions(
-            listen=options.listen, connect=(DEFAULT_LISTEN,), config_file=options.config_file
+            listen=options.listen,
+            connect=(DEFAULT_LISTEN,),
+            config_file=options.config_file,
+            mode=options.mode,
         )
     return options

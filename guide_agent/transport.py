@@ -18,6 +18,14 @@ from svp.errors import condense
 log = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+#: Connect endpoints are retried for as long as the process runs (a router restarts, Wi-Fi
+#: comes back): first after 0.25 s, then backing off to every 1 s. A client session's
+#: ``zenoh.open`` waits for its router; a peer's returns at once and connects when it can.
+CONNECT_RETRY = {
+    "connect/timeout_ms": -1,
+    "connect/exit_on_failure": False,
+    "connect/retry": {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2},
+}
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -53,6 +61,9 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
         conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
     if options.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+        if options.config_file is None:
+            for path, value in CONNECT_RETRY.items():
+                conf.insert_json5(path, json.dumps(value))
     for path, value in options.extra.items():
         conf.insert_json5(path, json.dumps(value))
     return conf

@@ -20,6 +20,7 @@ from typing import Any
 
 import zenoh
 
+from guide_agent.delivery import LIVE_ONLY, reliable_subscriber
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.world import INCOMING_TYPES, Incoming, Outgoing, SimWorld, Topic
 from guide_agent.transport import decode, undeclare_all
@@ -87,8 +88,16 @@ class World:
             "gesture_state": self.session.declare_publisher(k.gesture_state),
         }
         self._models = self._subscriptions()
+        reliable = (k.dialogue_say, k.dialogue_request, k.task_result)
         for key in self._models:
-            self._handles.append(self.session.declare_subscriber(key, self._on_sample))
+            if key in reliable:  # published reliably: recover what a link drop lost, but
+                # never replay history (the world reacts only to what happens from now on)
+                handle: Any = reliable_subscriber(
+                    self.session, key, self._on_sample, config=LIVE_ONLY
+                )
+            else:
+                handle = self.session.declare_subscriber(key, self._on_sample)
+            self._handles.append(handle)
         self._handles.append(self.session.liveliness().declare_token(k.alive(SIM)))
         self._thread = threading.Thread(target=self._loop, name="sim-world", daemon=True)
         self._thread.start()

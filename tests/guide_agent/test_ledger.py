@@ -4,10 +4,11 @@ a second one or one for a request never accepted is refused and logged."""
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import pytest
 
-from guide_agent.ledger import ResultLedger
+from guide_agent.ledger import RESTARTED, LedgerError, ResultLedger
 from guide_msgs.messages import GuidanceRequest, TaskResult
 
 
@@ -121,15 +122,58 @@ def test_pending_lists_the_requests_still_owed_oldest_first(ledger: ResultLedger
     assert not ledger.owes("r2") and not ledger.owes("r4")
 
 
-def test_a_repeated_request_id_is_owed_once_per_arrival(ledger: ResultLedger) -> None:
-    """Today each arrival is its own request (the durable ledger will refuse repeats)."""
-    ledger.accept(_request("r1"))
-    ledger.accept(_request("r1"))
+def test_a_request_id_seen_twice_is_one_request(ledger: ResultLedger, outbox: Outbox) -> None:
+    assert ledger.accept(_request("r1")) is True
+    assert ledger.accept(_request("r1")) is False  # still owed: the same request
     assert ledger.finish(_result("r1")) is True
-    assert ledger.owes("r1")
-    assert ledger.finish(_result("r1")) is True
+    assert ledger.accept(_request("r1")) is False  # answered: still the same request
     assert ledger.finish(_result("r1")) is False
+    assert [r.request_id for r in outbox.results()] == ["r1"]
     assert ledger.pending() == []
+
+
+def test_results_survive_a_restart(tmp_path: Path, outbox: Outbox) -> None:
+    """The agent dies mid-task: a new ledger on the same file answers what was owed, failed,
+    and still knows every request_id (a replayed request is not served twice)."""
+    path = tmp_path / "state" / "ledger.sqlite"
+    first = ResultLedger(send=outbox.send, apologize=outbox.apologize, path=path)
+    assert first.accept(_request("done"))
+    assert first.finish(_result("done"))
+    assert first.accept(_request("in-progress"))
+    assert first.accept(_request("queued"))
+    del first  # killed: nothing closes it (autocommit: every write is already on disk)
+    after = Outbox()
+    second = ResultLedger(send=after.send, apologize=after.apologize, path=path)
+    assert [r.request_id for r in second.pending()] == ["in-progress", "queued"]
+    assert second.recover() == 2
+    assert [(r.request_id, r.outcome, r.reason) for r in after.results()] == [
+        ("in-progress", "failed", RESTARTED),
+        ("queued", "failed", RESTARTED),
+    ]
+    assert [kind for kind, _ in after.sent] == ["sorry", "result", "sorry", "result"]
+    for request_id in ("done", "in-progress", "queued"):
+        assert second.accept(_request(request_id)) is False
+    assert second.recover() == 0
+    second.close()
+
+
+def test_a_ledger_file_that_is_not_one_fails_with_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "ledger.sqlite"
+    bad.write_bytes(b"not a database at all" * 100)
+    with pytest.raises(LedgerError, match="ledger.sqlite") as info:
+        ResultLedger(send=lambda r: None, apologize=lambda r: None, path=bad)
+    assert "\n" not in str(info.value)
+
+
+def test_old_finished_requests_are_forgotten_beyond_the_bound(outbox: Outbox) -> None:
+    ledger = ResultLedger(
+        send=outbox.send, apologize=outbox.apologize, finished_kept=10, results_kept=5
+    )
+    for i in range(30):
+        assert ledger.accept(_request(f"r{i}"))
+        assert ledger.finish(_result(f"r{i}"))
+    assert ledger.accept(_request("r0")) is True  # forgotten long ago: a new request
+    assert ledger.accept(_request("r29")) is False  # recent: remembered
 
 
 def test_the_history_of_results_is_bounded(outbox: Outbox) -> None:
