@@ -73,10 +73,11 @@ class NavGrid:
 
     def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
         """(iy, ix) of the cell holding (x, y), or None off the array (or NaN)."""
-        if not (math.isfinite(x) and math.isfinite(y)):
+        fx = (x - self.origin_xy[0]) / self.resolution_m + 0.5
+        fy = (y - self.origin_xy[1]) / self.resolution_m + 0.5
+        if not (math.isfinite(fx) and math.isfinite(fy)):  # NaN, or so far off it overflows
             return None
-        ix = math.floor((x - self.origin_xy[0]) / self.resolution_m + 0.5)
-        iy = math.floor((y - self.origin_xy[1]) / self.resolution_m + 0.5)
+        ix, iy = math.floor(fx), math.floor(fy)
         ny, nx = self.shape
         if 0 <= ix < nx and 0 <= iy < ny:
             return (iy, ix)

@@ -150,8 +150,12 @@ def test_interrupted_demo_stops_its_children(hall: Hall) -> None:
 def test_unknown_scenario_exits_2_with_one_line() -> None:
     proc = demo("no_such_scenario", timeout_s=60.0)
     assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "unknown scenario 'no_such_scenario'" in lines[0], proc.stderr
+    # the user sees one line on stderr naming the scenario and the built-in ones, nothing else
+    # (no traceback, no timeline on stdout)
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("guide-agent demo: error: unknown scenario 'no_such_scenario'"), line
+    assert "built-in: lab, mall" in line, line
+    assert proc.stdout == ""
 
 
 @pytest.mark.parametrize(
@@ -176,3 +180,6 @@ def test_bad_input_exits_2_with_one_line(
     errors = [line for line in err.splitlines() if "error" in line]
     assert len(errors) == 1 and message in errors[0], err
     assert errors[0].startswith("guide-agent demo: error:")
+    # it is the last thing the user sees, and no traceback comes with it (log lines may
+    # come before it, e.g. the scenario loaded)
+    assert err.strip().splitlines()[-1] == errors[0] and "Traceback" not in err, err

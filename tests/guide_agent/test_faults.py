@@ -260,10 +260,13 @@ class RaisingPlanner(Planner):
 
 
 class HangingPlanner(Planner):
-    """The real planner whose first ``plan`` call hangs until the test releases it."""
+    """The real planner whose first ``plan`` call hangs until the test releases it. Its grids
+    are loaded (from the desk's cache) here, so that the calls after it only plan: the 3 s the
+    tests give each call are many times what that takes."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.grids()
         self.release = threading.Event()
         self.hanging = threading.Event()
         self.calls = 0

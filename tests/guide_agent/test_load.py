@@ -28,9 +28,10 @@ def desk(tmp_path_factory: pytest.TempPathFactory) -> Desk:
     return shared_desk(tmp_path_factory)
 
 
-@pytest.fixture
-def system(desk: Desk) -> Iterator[System]:
-    s = System(desk=desk)
+@pytest.fixture(params=[None, 3], ids=["default-queue", "queue-of-3"])
+def system(desk: Desk, request: pytest.FixtureRequest) -> Iterator[System]:
+    """The agent with AgentConfig's documented queue, and with a queue of 3."""
+    s = System(desk=desk) if request.param is None else System(desk=desk, queue_size=request.param)
     yield s
     s.close()
 
@@ -93,12 +94,22 @@ def test_burst_of_100_requests_each_gets_exactly_one_result_by_the_queue_policy(
         busy = [r for r in results if r.outcome == "rejected"]
         served = [r for r in results if r.outcome != "rejected"]
         assert all(r.reason is not None and r.reason.startswith("busy") for r in busy)
-        assert len(served) >= queue_size + 1  # the one in service and a full queue
-        # the queue is bounded: a burst of this size overflows it, and what does not fit is
-        # refused at once (the served ones are far fewer than the burst)
-        assert busy and len(served) + len(busy) == len(sent)
-        assert len(served) < len(sent) // 2
         assert all(r.outcome == "succeeded" for r in served)
+        # the whole burst arrives while the first request is in service (a task takes seconds,
+        # the burst milliseconds): exactly that one and a full queue of queue_size are served
+        assert len(served) == queue_size + 1, (queue_size, [r.request_id for r in served])
+        # FIFO intake: of each client's requests, the first ones are served and every one
+        # after them is refused; nothing it sent later overtakes one refused before
+        served_ids = {r.request_id for r in served}
+        for c in clients:
+            mine = [r.request_id for r in c.requests]
+            n_served = sum(rid in served_ids for rid in mine)
+            assert set(mine[:n_served]) <= served_ids, (c.requests[0].request_id, n_served)
+            assert not set(mine[n_served:]) & served_ids
+        # refused at once, not after waiting: every "busy" result was out before the first
+        # served task ended
+        first_done = min(results.index(r) for r in served)
+        assert all(results.index(r) < first_done for r in busy)
         # every rejected visitor heard an apology naming the reason
         apologies = {
             u["request_id"] for u in s.recorder.on("dialogue/say") if u["act"] == "apologize"

@@ -322,12 +322,19 @@ def test_access_control_keeps_a_strangers_request_from_the_agent(
             "landmarks": [{"name": "hall_sign", "route_duration_s": 0.0, "route_complexity": 0}],
         }
     ).encode()
-    plan_replies = list(guest.get(keys.svp_plan, payload=valid, timeout=1.0))
-    assert all(r.ok is None for r in plan_replies)  # its query never reached the queryable
+    # the control first: the same query from the robot gets its plan in time, so the routes
+    # are up and the queryable answers well within the wait the guest gets below
     robot = dep.open(as_user("robot", "robot-secret"))
-    assert wait_for_token(robot, keys.alive(AGENT), timeout_s=5.0)  # routes are up
+    assert wait_for_token(robot, keys.alive(AGENT), timeout_s=5.0)
+    asked_at = time.monotonic()
     answered = list(robot.get(keys.svp_plan, payload=valid, timeout=10.0))
-    assert [r.ok is not None for r in answered] == [True]  # the same query from the robot: a plan
+    took_s = time.monotonic() - asked_at
+    assert [r.ok is not None for r in answered] == [True], [
+        r.err.payload.to_string() for r in answered if r.err is not None
+    ]
+    # the guest's query never reaches the queryable: no reply at all, not even an error, in
+    # several times what the robot's took
+    assert list(guest.get(keys.svp_plan, payload=valid, timeout=max(2.0, 5 * took_s))) == []
     nobody = dep.open(connecting(endpoint))  # no credentials: not even a session
     assert not wait_for_token(nobody, keys.alive(AGENT), timeout_s=1.0)
     stranger_request(nobody, keys)

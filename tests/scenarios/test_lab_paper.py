@@ -49,8 +49,8 @@ def test_fig3_4_high_sign_behind_the_lintel_hidden_from_taller_eyes(
 
 def test_fig7_adult_and_child_at_the_window_get_different_solutions(lab: Planner) -> None:
     """Fig. 7: the same request, only the visitor's height differs: the adult is shown the
-    bed through the window; the child, who cannot see over the sill, is shown another
-    landmark, or, when the bed is the only one, guided into the apartment."""
+    bed through the window; the child, who cannot see over the sill, is guided into the
+    apartment to see it, with every landmark of the request as with the bed alone."""
     guide = GuideModel(max_range_m=10.0)
     adult, child = (
         plan(

@@ -44,15 +44,16 @@ def test_fig5a_corridor_signboard_is_pointed_when_the_shop_is_out_of_sight(mall:
 
 def test_fig5b_shop_sign_seen_from_the_hall_is_not_visible_enough(mall: Planner) -> None:
     """Fig. 5b: facing the right corridor from the hall, the shop's sign is in sight but too
-    small to point at, so the planner does not use it."""
+    small to point at, so the planner does not use it; nothing else of c2's routes is seen
+    well enough within the 1.8 m leash either, so there is no solution, and its reason names
+    the sign that came closest."""
     adult = preset(mall, "adult")
     threshold = PlannerParams().v_min_visitor / adult.acuity
     score = _score(mall, "c2_sign_right", START_B_HALL.visitor_xy, adult.eye_height_m)
     assert 0.0 < score < threshold
     result = plan(mall, "c2", START_B_HALL, guide=SHORT_LEASH, resolution_m=RES)
-    assert result.landmark != "c2_sign_right"
-    if result.status == "no_solution":
-        assert result.reason and "c2_sign_right" in result.reason
+    assert (result.status, result.landmark) == ("no_solution", None), result.landmark
+    assert result.reason and "c2_sign_right" in result.reason, result.reason
 
 
 def test_fig5c_another_start_points_at_the_shop_sign_itself(mall: Planner) -> None:

@@ -151,6 +151,14 @@ def test_bad_points_are_request_errors_naming_them(door_grid: NavGrid) -> None:
         door_grid.distances_from(-1.0, 3.0)
     with pytest.raises(RequestError, match="not a finite"):
         door_grid.nearest_free(float("nan"), 3.0)
+    # finite, but so far off that its cell index overflows: off the map all the same (no
+    # OverflowError from the planner on a request the message models accept)
+    for far in (-1.7976931348623157e308, 1e308):
+        assert door_grid.cell_of(far, 3.0) is None and door_grid.cell_of(3.0, far) is None
+        with pytest.raises(RequestError, match="off the map"):
+            door_grid.nearest_free(far, 3.0)
+        with pytest.raises(RequestError, match="off the map"):
+            door_grid.distances_from(3.0, far)
     # in the wall: the free cells of either side are 0.4 m away; a tighter snap refuses
     with pytest.raises(RequestError, match=r"\(5\.00, 1\.00\).*not on free floor"):
         door_grid.nearest_free(5.0, 1.0, max_snap_m=0.3)

@@ -85,6 +85,30 @@ def _scalar_reference(p: Problem) -> tuple[float, tuple[int, int, int, int] | No
     return best, arg
 
 
+def in_range_states(p: Problem, *, max_range_m: float) -> int:
+    """States counted from the problem alone: guide cells whose path from the base is shorter
+    than ``max_range_m``, times the directions (``visitor_directions`` at D_I) whose spot falls
+    in a free cell (visitor reachable: these tests use one connected room)."""
+    res, d_i = p.resolution_m, p.params.interaction_distance_m
+    k_dirs = p.params.visitor_directions
+    spots = [
+        (
+            round(d_i * math.sin(2 * math.pi * k / k_dirs) / res),
+            round(d_i * math.cos(2 * math.pi * k / k_dirs) / res),
+        )
+        for k in range(k_dirs)
+    ]
+    ny, nx = p.shape
+    return sum(
+        1
+        for iy in range(ny)
+        for ix in range(nx)
+        if p.free[iy, ix] and p.d_base_m[iy, ix] < max_range_m
+        for dy, dx in spots
+        if 0 <= iy + dy < ny and 0 <= ix + dx < nx and p.free[iy + dy, ix + dx]
+    )
+
+
 def room(ny: int = 12, nx: int = 14) -> np.ndarray:
     free = np.ones((ny, nx), dtype=bool)
     free[[0, -1], :] = False
@@ -165,8 +189,12 @@ def test_propagation_equals_exhaustive_in_an_open_room_and_never_beats_it() -> N
         assert best.state is not None
         assert plain.cost == pytest.approx(best.cost)
         assert restart.cost >= best.cost - 1e-9
-        # it explored the in-range states and the blocked shell around them, no more
-        assert best.states_explored <= plain.states_explored <= ev.ring.size * ny * nx
+        # nothing blocks the waves in an open room: the propagation reaches every state there
+        # is, counted here from the problem alone (guide cells in range, times the directions
+        # whose spot is free), and the exhaustive search evaluates those same states
+        expected = in_range_states(p, max_range_m=3.0)
+        assert best.states_explored == plain.states_explored == expected
+        assert restart.states_explored <= expected
 
 
 def test_propagation_stays_within_range_plus_one_shell() -> None:
@@ -183,24 +211,9 @@ def test_propagation_stays_within_range_plus_one_shell() -> None:
     )
     ev = evaluate(p)
     out = propagation(ev)
-    # counted by hand: guide cells within 2 m of path, times the 24 directions at 0.75 m whose
-    # spot falls in a free cell; the shell of out-of-range and wall states the propagation
-    # closes is not counted (Table I counts states)
-    spots = [
-        (
-            round(0.75 * math.sin(k * math.pi / 12) / 0.4),
-            round(0.75 * math.cos(k * math.pi / 12) / 0.4),
-        )
-        for k in range(24)
-    ]
-    expected = sum(
-        1
-        for iy in range(30)
-        for ix in range(30)
-        if free[iy, ix] and p.d_base_m[iy, ix] < 2.0
-        for dy, dx in spots
-        if free[iy + dy, ix + dx]
-    )
+    # the shell of out-of-range and wall states the propagation closes is not counted (Table I
+    # counts states)
+    expected = in_range_states(p, max_range_m=2.0)
     assert expected > 24 * 50
     assert out.states_explored == expected
 
@@ -235,7 +248,15 @@ def test_propagation_cannot_cross_states_it_must_not_expand() -> None:
     assert int(ev.guide_cell[best.state]) // n >= 9  # in the far room
     out = propagation(ev)
     assert out.state is None
-    assert out.states_explored <= 4 * (6 * 6 + 2)  # the start room, its shell, the passage mouth
+    # the two 4 x 4 rooms hold 4 x 12 states each (a direction along an axis whose spot is in
+    # the room: 12 of the 16 cells have a neighbour that way), the passage none: the
+    # exhaustive search evaluates both rooms, the propagation only the start room's
+    room_states = 4 * 12
+    assert best.states_explored == 2 * room_states
+    assert out.states_explored == room_states
+    assert out.explored is not None
+    explored_cells = {int(c) for c in ev.guide_cell[out.explored]}
+    assert explored_cells == {iy * n + ix for iy in range(1, 5) for ix in range(1, 5)}
 
 
 def test_no_solution_reason_names_the_constraint_and_the_best_score() -> None:
