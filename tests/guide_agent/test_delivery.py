@@ -7,10 +7,19 @@ side of the link, and the dialogue's own transcript and results."""
 
 from __future__ import annotations
 
+import asyncio
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
 import time
 import uuid
 from collections import Counter
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,6 +29,7 @@ from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
 from guide_agent.delivery import reliable_publisher, reliable_subscriber
 from guide_agent.dialogue import ScriptedDialogue
+from guide_agent.ledger import RESTARTED
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.node import World
 from guide_agent.transport import ZenohOptions, decode, free_port, open_session
@@ -255,4 +265,214 @@ def test_a_long_outage_fails_with_the_reason_and_the_result_still_arrives(desk: 
         assert result.reason is not None and result.reason.startswith("the dialogue died")
         assert len(s.results_for(result.request_id)) == 1
     finally:
+        s.close()
+
+
+def _agent_process(
+    desk: Desk, *, keys: Keys, endpoint: str, ledger: Path
+) -> subprocess.Popen[bytes]:
+    """``guide-agent run`` as its own process, as a process supervisor would start it."""
+    env = dict(os.environ)
+    if desk.planner.cache_dir is not None:
+        env["SVP_CACHE_DIR"] = str(desk.planner.cache_dir)  # the grids built for the tests
+    argv = [sys.executable, "-m", "guide_agent", "run", str(desk.root), "--robot", keys.robot]
+    argv += ["--listen", endpoint, "--time-scale", str(TIME_SCALE), "--ledger", str(ledger)]
+    return subprocess.Popen(
+        argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+
+
+@pytest.mark.slow
+def test_an_agent_killed_mid_task_answers_the_request_when_restarted(
+    desk: Desk, tmp_path: Path
+) -> None:
+    """SIGKILL while the robot points: nothing in the process can answer. Started again on
+    the same ledger, the agent sends that request its one result: failed, "the robot
+    restarted"; the visitor's dialogue receives it (from the new agent's history)."""
+    keys = Keys(f"restart{uuid.uuid4().hex[:6]}")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    ledger = tmp_path / "state" / "ledger.sqlite"
+    peer = ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+    sessions = [open_session(peer) for _ in range(3)]
+    recorder = Recorder(sessions[0], keys)
+    world = World(
+        scenario=desk.scenario,
+        session=sessions[1],
+        keys=keys,
+        config=WorldConfig(
+            time_scale=TIME_SCALE, visitor_start=Point2(x=VISITOR_XY[0], y=VISITOR_XY[1])
+        ),
+        navgrid=desk.planner.grids().navgrid,
+    )
+    world.start()
+    first = _agent_process(desk, keys=keys, endpoint=endpoint, ledger=ledger)
+    second: subprocess.Popen[bytes] | None = None
+    dialogue = ScriptedDialogue(
+        session=sessions[2], keys=keys, requests=["hall"], answers=[], agent_wait_s=60.0
+    )
+    try:
+        dialogue.start()
+        phases = lambda: [s["phase"] for s in recorder.on("task/status")]  # noqa: E731
+        assert wait_until(lambda: "pointing" in phases(), guard_s=60.0), "no task started"
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=10)
+        assert not recorder.on("task/result")
+        second = _agent_process(desk, keys=keys, endpoint=endpoint, ledger=ledger)
+        assert dialogue.finished(60.0), "the restarted agent never answered"
+        (result,) = dialogue.results
+        assert (result.outcome, result.reason) == ("failed", RESTARTED)
+        # exactly one result went out for it: ask the new agent's cache from a fresh listener
+        seen: list[str] = []
+        listener = reliable_subscriber(
+            sessions[0],
+            keys.task_result,
+            lambda smp: seen.append(json.loads(smp.payload.to_bytes())["request_id"]),
+        )
+        assert wait_until(lambda: bool(seen), guard_s=10.0)
+        time.sleep(0.5)
+        listener.undeclare()
+        assert seen == [result.request_id]
+        # and the restarted agent serves the next visitor
+        again = ScriptedDialogue(
+            session=sessions[2], keys=keys, requests=["hall"], answers=["seen"], agent_wait_s=30.0
+        )
+        again.start()
+        try:
+            assert again.finished(60.0)
+            assert [r.outcome for r in again.results] == ["succeeded"]
+        finally:
+            again.stop()
+    finally:
+        dialogue.stop()
+        for proc in (first, second):
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                proc.wait(timeout=15)
+        world.stop()
+        recorder.close()
+        for s in sessions:
+            s.close()
+
+
+class LossyProxy:
+    """A TCP proxy on loopback that delays every chunk by ``delay_s`` each way and cuts every
+    connection through it at random, every ``cut_every_s`` (uniform range): Wi-Fi at its
+    worst, between a remote screen and the router. Runs its own asyncio loop in a thread."""
+
+    def __init__(
+        self,
+        *,
+        upstream_port: int,
+        delay_s: float = 0.1,
+        cut_every_s: tuple[float, float] = (2.0, 5.0),
+        seed: int = 7,
+    ) -> None:
+        self.port = free_port()
+        self.upstream_port = upstream_port
+        self.delay_s = delay_s
+        self.cut_every_s = cut_every_s
+        self.cuts = 0
+        self._random = random.Random(seed)
+        self._writers: set[asyncio.StreamWriter] = set()
+        self._loop = asyncio.new_event_loop()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="lossy-proxy", daemon=True)
+        self._thread.start()
+        assert self._ready.wait(5.0)
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        self._loop.run_until_complete(self._serve())
+
+    async def _serve(self) -> None:
+        server = await asyncio.start_server(self._connect, "127.0.0.1", self.port)
+        self._stopping = asyncio.Event()
+        self._ready.set()
+        cutter = asyncio.ensure_future(self._cut_at_random())
+        await self._stopping.wait()
+        cutter.cancel()
+        server.close()
+        self._cut()
+        others = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for task in others:
+            task.cancel()
+        await asyncio.gather(*others, return_exceptions=True)  # the loop closes clean
+
+    async def _connect(self, down_r: asyncio.StreamReader, down_w: asyncio.StreamWriter) -> None:
+        try:
+            up_r, up_w = await asyncio.open_connection("127.0.0.1", self.upstream_port)
+        except OSError:
+            down_w.close()
+            return
+        self._writers |= {down_w, up_w}
+        await asyncio.gather(self._pipe(down_r, up_w), self._pipe(up_r, down_w))
+
+    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """Forward in order, each chunk ``delay_s`` after it was read."""
+        queue: asyncio.Queue[tuple[float, bytes]] = asyncio.Queue()
+
+        async def send() -> None:
+            while True:
+                due, chunk = await queue.get()
+                await asyncio.sleep(max(0.0, due - self._loop.time()))
+                if not chunk:
+                    break
+                writer.write(chunk)
+                await writer.drain()
+
+        sender = asyncio.ensure_future(send())
+        try:
+            while chunk := await reader.read(65536):
+                queue.put_nowait((self._loop.time() + self.delay_s, chunk))
+        except OSError:
+            pass
+        queue.put_nowait((self._loop.time() + self.delay_s, b""))
+        try:
+            await sender
+        except OSError:
+            pass
+        writer.close()
+        self._writers.discard(writer)
+
+    async def _cut_at_random(self) -> None:
+        while True:
+            await asyncio.sleep(self._random.uniform(*self.cut_every_s))
+            if self._writers:
+                self.cuts += 1
+                self._cut()
+
+    def _cut(self) -> None:
+        for writer in list(self._writers):
+            transport = writer.transport
+            transport.abort()  # a reset, not a polite close: the link is just gone
+        self._writers.clear()
+
+    def close(self) -> None:
+        self._loop.call_soon_threadsafe(self._stopping.set)
+        self._thread.join(timeout=5.0)
+
+
+@pytest.mark.slow
+def test_ten_tasks_over_a_lossy_link_all_succeed(desk: Desk) -> None:
+    """100 ms each way and the connection cut every 2 to 5 s: every task still succeeds, each
+    with one result, and the dialogue hears every utterance once."""
+    scale = 4.0  # the 15 s answer wait is 3.75 s, longer than a cut and its reconnect
+    s = Site(desk=desk, time_scale=scale)
+    proxy = LossyProxy(upstream_port=int(s.router_endpoint.rsplit(":", 1)[1]))
+    try:
+        dialogue = s.ask(["hall"] * 10, answers=["seen"] * 10, endpoint=proxy.endpoint)
+        assert dialogue.finished(150.0), "not every task ended"
+        assert [r.outcome for r in dialogue.results] == ["succeeded"] * 10, [
+            r.reason for r in dialogue.results
+        ]
+        for result in dialogue.results:
+            assert len(s.results_for(result.request_id)) == 1
+            _heard_once_each(s, dialogue, result.request_id)
+        assert proxy.cuts >= 3, "the link was never cut: the test proves nothing"
+    finally:
+        proxy.close()
         s.close()
