@@ -545,12 +545,14 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
     assert s.agent._thread is not None and s.agent._thread.is_alive()
 
     if key_name == "dialogue_request":  # valid requests were answered, once each
-        asked = Counter(c.message["request_id"] for c in cases if c.valid)
+        # (a request_id sent twice is one request: guide_agent/ledger.py)
+        asked = {c.message["request_id"] for c in cases if c.valid}
         assert s.recorder.wait_for(
-            lambda rec: len(rec.on("task/result")) >= sum(asked.values()), guard_s=20.0
+            lambda rec: len(rec.on("task/result")) >= len(asked), guard_s=20.0
         )
+        time.sleep(0.3)  # a second result for one of them would show up now
         answered = Counter(r["request_id"] for r in s.recorder.on("task/result"))
-        assert answered == asked
+        assert answered == Counter(asked)
         # they ask for no destination of the scene: each is refused, naming what was asked
         results = s.recorder.on("task/result")
         assert all(r["outcome"] == "rejected" and "nowhere" in r["reason"] for r in results)
