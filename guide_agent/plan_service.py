@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FuturesTimeout
@@ -71,14 +72,18 @@ class PlanService:
         if self._queryable is None:
             self._queryable = self.session.declare_queryable(self.keys.svp_plan, self._on_query)
 
-    def close(self) -> None:
-        """Undeclare the queryable and drop the queries still waiting (a planner call under
-        way is left to its thread)."""
+    def close(self, *, drain_s: float = 1.0) -> None:
+        """Undeclare the queryable and drop the queries still waiting; wait up to ``drain_s``
+        for the query being answered, so no query outlives the session it came on (a planner
+        call under way is left to its thread: its query gets no reply)."""
         if self._queryable is not None:
             self._queryable.undeclare()
             self._queryable = None
         self._executor.shutdown(wait=False, cancel_futures=True)
         self._planner_workers.shutdown(wait=False, cancel_futures=True)
+        give_up = time.monotonic() + drain_s
+        while self.pending() > 0 and time.monotonic() < give_up:
+            time.sleep(0.01)
 
     def pending(self) -> int:
         """Queries accepted and not answered yet."""
@@ -99,8 +104,8 @@ class PlanService:
             query.reply_err(f"invalid PlanRequest: {why}")
             log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
             return
-        except (ValueError, UnicodeDecodeError) as exc:
-            why = one_line(str(exc))
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+            why = one_line(str(exc) or type(exc).__name__)
             query.reply_err(f"invalid PlanRequest: {why}")
             log.warning("svp/plan: rejected an invalid PlanRequest: %s", why)
             return
