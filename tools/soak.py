@@ -6,7 +6,14 @@ plays a visitor that asks for the scenario's destinations in turn (answering ``y
 latency percentiles (request to first utterance, request to result) and the agent process's
 resident memory over the run (first, peak, last, trend). Not a test: figures only.
 
+With ``--faults`` the visitor's screen is a client of a ``guide-agent router`` process that is
+killed (SIGKILL) every ``--fault-every-s`` (60) and started again ``--outage-s`` (4) later,
+as a Wi-Fi router or access point would; the report adds tasks lost (a request that never got
+a result: must be 0) and duplicated (a result received twice: must be 0). The time scale
+defaults to 2 then, so the agent's answer waits outlast an outage.
+
     python3 tools/soak.py --minutes 10 --scenario lab --time-scale 20
+    python3 tools/soak.py --minutes 10 --scenario lab --faults
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from collections import Counter
@@ -29,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import zenoh  # noqa: E402
 
+from guide_agent.delivery import reliable_publisher, reliable_subscriber  # noqa: E402
 from guide_agent.dialogue import wait_for_token  # noqa: E402
 from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
@@ -89,18 +98,15 @@ class Visitor:
 
     def __post_init__(self) -> None:
         k = self.keys
+        #: every result received, by request_id (a count above 1 is a duplicate)
+        self.received: Counter[str] = Counter()
         self._subs = [
-            self.session.declare_subscriber(k.dialogue_say, self._on_say),
-            self.session.declare_subscriber(k.task_result, self._on_result),
+            reliable_subscriber(self.session, k.dialogue_say, self._on_say),
+            reliable_subscriber(self.session, k.task_result, self._on_result),
         ]
         self._token = self.session.liveliness().declare_token(k.alive(DIALOGUE))
-        block = zenoh.CongestionControl.BLOCK
-        self.pub_request = self.session.declare_publisher(
-            k.dialogue_request, congestion_control=block
-        )
-        self.pub_answer = self.session.declare_publisher(
-            k.dialogue_answer, congestion_control=block
-        )
+        self.pub_request = reliable_publisher(self.session, k.dialogue_request)
+        self.pub_answer = reliable_publisher(self.session, k.dialogue_answer)
 
     def _on_say(self, sample: zenoh.Sample) -> None:
         u = decode(Utterance, sample.payload.to_bytes(), key="say")
@@ -110,6 +116,7 @@ class Visitor:
     def _on_result(self, sample: zenoh.Sample) -> None:
         r = decode(TaskResult, sample.payload.to_bytes(), key="result")
         if r is not None:
+            self.received[r.request_id] += 1
             self.events.put((time.perf_counter(), r))
 
     def task(self, destination: str, timeout_s: float) -> tuple[float | None, float, TaskResult]:
@@ -140,7 +147,47 @@ class Visitor:
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
+        self.pub_request.undeclare()
+        self.pub_answer.undeclare()
         self._token.undeclare()
+
+
+class RouterFaults(threading.Thread):
+    """Kills the router with SIGKILL every ``every_s`` and starts it again ``outage_s`` later,
+    on its own thread (a visitor's task blocks while the link is down)."""
+
+    def __init__(
+        self,
+        *,
+        router: subprocess.Popen[bytes],
+        argv: list[str],
+        log_path: Path,
+        every_s: float,
+        outage_s: float,
+    ) -> None:
+        super().__init__(name="router-faults", daemon=True)
+        self.router = router
+        self.argv = argv
+        self.log_path = log_path
+        self.every_s = every_s
+        self.outage_s = outage_s
+        self.kills = 0
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.wait(self.every_s):
+            self.router.send_signal(signal.SIGKILL)  # the access point goes
+            self.router.wait()
+            self.kills += 1
+            log.info("router killed (%d)", self.kills)
+            if self.stopped.wait(self.outage_s):
+                return
+            self.router = start(self.argv, self.log_path)
+
+    def stop(self) -> subprocess.Popen[bytes]:
+        self.stopped.set()
+        self.join(timeout=self.outage_s + 5.0)
+        return self.router
 
 
 def start(argv: list[str], log_path: Path) -> subprocess.Popen[bytes]:
@@ -181,12 +228,21 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="destination to ask for (repeatable; default: all, in turn)",
     )
-    parser.add_argument("--time-scale", type=float, default=20.0, help="world speed-up (20)")
+    parser.add_argument(
+        "--time-scale", type=float, default=None, help="world speed-up (20; 2 with --faults)"
+    )
+    parser.add_argument(
+        "--faults", action="store_true", help="the visitor behind a router killed now and then"
+    )
+    parser.add_argument("--fault-every-s", type=float, default=60.0, help="router kill period")
+    parser.add_argument("--outage-s", type=float, default=4.0, help="how long it stays down")
     parser.add_argument("--task-timeout-s", type=float, default=120.0, help="wall s per task")
     parser.add_argument("--startup-s", type=float, default=600.0, help="wait for the processes")
     parser.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period")
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
+    if args.time_scale is None:
+        args.time_scale = 2.0 if args.faults else 20.0
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(asctime)s %(name)s: %(message)s",
@@ -206,18 +262,32 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = Keys(f"soak{os.getpid()}")
     scale = ["--time-scale", f"{args.time_scale:g}"]
     logs = Path(tempfile.mkdtemp(prefix="soak-"))
+    router: subprocess.Popen[bytes] | None = None
+    via_router: list[str] = []
+    if args.faults:
+        router = start(["router", "--listen", router_endpoint], logs / "router.log")
+        via_router = ["--connect", router_endpoint]
     agent = start(
-        ["run", args.scenario, "--robot", keys.robot, "--listen", endpoint, *scale],
+        ["run", args.scenario, "--robot", keys.robot, "--listen", endpoint, *scale]
+        + ["--ledger", str(logs / "ledger.sqlite"), *via_router],
         logs / "agent.log",
     )
     sim = start(
         ["sim", args.scenario, "--robot", keys.robot, "--connect", endpoint, *scale],
         logs / "sim.log",
     )
-    session = open_session(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,)))
+    robot_side = ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+    session = open_session(robot_side)
+    screen = (
+        open_session(ZenohOptions(listen=(), connect=(router_endpoint,), mode="client"))
+        if args.faults
+        else session
+    )
+    faults: RouterFaults | None = None
     visitor: Visitor | None = None
     first_s: list[float] = []
     whole_s: list[float] = []
@@ -240,13 +310,22 @@ def main(argv: list[str] | None = None) -> int:
                 print(tail(logs / f"{component}.log"), file=sys.stderr)
                 return 1
         print(f"soak: processes up in {time.monotonic() - t_ready:.1f} s", flush=True)
-        visitor = Visitor(session=session, keys=keys)
+        visitor = Visitor(session=screen, keys=keys)
         time.sleep(0.5)  # the agent learns of the visitor's subscriptions
         t0 = time.monotonic()
         end = t0 + args.minutes * 60.0
         next_sample = t0
         next_report = t0 + 60.0
         i = 0
+        if router is not None:
+            faults = RouterFaults(
+                router=router,
+                argv=["router", "--listen", router_endpoint],
+                log_path=logs / "router.log",
+                every_s=args.fault_every_s,
+                outage_s=args.outage_s,
+            )
+            faults.start()
         while time.monotonic() < end:
             if agent.poll() is not None or sim.poll() is not None:
                 print("soak: error: a process exited during the soak", file=sys.stderr)
@@ -284,14 +363,32 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 next_report = now + 60.0
         elapsed_min = (time.monotonic() - t0) / 60.0
+        if visitor is not None:  # results still on their way after the last task
+            time.sleep(2.0)
     finally:
+        if faults is not None:
+            router = faults.stop()
         if visitor is not None:
             visitor.close()
+        if screen is not session:
+            screen.close()
         session.close()
         rc_agent, rc_sim = stop(agent), stop(sim)
+        if router is not None:
+            stop(router)
 
     n = sum(outcomes.values())
     print(f"\nsoak over {elapsed_min:.1f} min: {n} tasks, {timeouts} without a result")
+    if visitor is not None:
+        duplicated = sum(1 for c in visitor.received.values() if c > 1)
+        lost = timeouts
+        if faults is not None:
+            print(
+                f"faults: router killed {faults.kills} time(s) for {args.outage_s:g} s; "
+                f"lost {lost}, duplicated {duplicated}"
+            )
+        else:
+            print(f"lost {lost}, duplicated {duplicated}")
     print("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
     for reason, count in reasons.most_common(5):
         print(f"  {count} x {reason}")
@@ -313,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     if sim_memory:
         print(f"sim RSS: first {sim_memory[0]:.1f} MB, last {sim_memory[-1]:.1f} MB")
     print(f"agent exit status {rc_agent}, sim exit status {rc_sim} (SIGTERM)")
-    return 0 if timeouts == 0 and rc_agent == 0 else 1
+    duplicates = sum(1 for c in visitor.received.values() if c > 1) if visitor else 0
+    return 0 if timeouts == 0 and duplicates == 0 and rc_agent == 0 else 1
 
 
 if __name__ == "__main__":
