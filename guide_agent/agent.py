@@ -48,6 +48,7 @@ from guide_agent.plan_service import PlanService, served_resolutions_m
 from guide_agent.signals import stop_on_signals
 from guide_agent.transport import DEFAULT_LISTEN
 from guide_agent.tree import build_tree, render
+from guide_agent.tree_feed import TreeFeed
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
 from svp.errors import SvpError
@@ -118,6 +119,10 @@ class GuideAgent:
         # the context reaches every behaviour here (py_trees_ros hands its node the same way);
         # no timeout: it only attaches blackboard clients, and a timeout needs the main thread
         self.tree.setup(ctx=self.ctx)
+        # the tree as it ticks, for operators (task/tree, rate-limited)
+        self.tree_feed = TreeFeed(
+            root=self.root, publish=lambda t: self.bus.put(self.keys.task_tree, t)
+        )
         self._bb = py_trees.blackboard.Client(name="agent", namespace=self._namespace)
         for key in ("request", "phase", "phase_detail"):
             self._bb.register_key(key=key, access=py_trees.common.Access.READ)
@@ -237,6 +242,7 @@ class GuideAgent:
             self._log_status_changes()
             self._follow_service()
             self._publish_phase()
+            self.tree_feed.update(self._in_service.request_id if self._in_service else None)
         except Exception as exc:
             log.exception("tick failed")
             try:

@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("guide_agent.sim.command", "simulated perception, navigation and gestures"),
     "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
+    "kiosk": ("guide_agent.kiosk.command", "the visitor kiosk and operator web pages"),
     "replay": ("guide_agent.recording.replay", "the timeline of a recorded task (MCAP file)"),
     "router": ("guide_agent.router", "a Zenoh router between the robot and remote screens"),
 }
@@ -36,6 +37,7 @@ def _schema(_: argparse.Namespace) -> int:
         messages.TaskStatus,
         messages.TaskResult,
         messages.TaskPlan,
+        messages.TaskTree,
         messages.NavGoal,
         messages.NavCancel,
         messages.NavState,

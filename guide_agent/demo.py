@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -37,7 +38,7 @@ from guide_agent.signals import stop_on_signals
 from guide_agent.sim.config import WorldConfig, load_scenario_or_fail, visitor_model
 from guide_agent.sim.motion import FollowPolicy, visitor_start
 from guide_agent.transport import ZenohOptions, free_port, open_session
-from guide_msgs.keys import AGENT, SIM, Keys
+from guide_msgs.keys import AGENT, KIOSK, SIM, Keys
 from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
@@ -379,9 +380,12 @@ class Demo:
         record = self._record_argv()  # the agent records each task (MCAP)
         self.spawn("agent", ["run", str(scenario.root), *scale, *record, *ledger, *common])
         self.spawn("sim", sim_argv)
+        if a.kiosk:  # the visitor kiosk and operator pages too (guide_agent/kiosk/)
+            port = ["--port", str(a.kiosk_port)]
+            self.spawn("kiosk", ["kiosk", str(scenario.root), *port, *common])
         with stop_on_signals() as stopped:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
-            waiting = [AGENT, SIM]
+            waiting = [AGENT, SIM, *([KIOSK] if a.kiosk else [])]
             while waiting:
                 if stopped.is_set():
                     return 130
@@ -399,6 +403,9 @@ class Demo:
                     waiting.pop(0)
             self._drain(timeline)  # what they said while coming up, in order
             self.say(f"{timeline.stamp()}  agent and sim are up; logs in {self.log_dir}")
+            if a.kiosk:
+                self.say(f"kiosk: http://127.0.0.1:{a.kiosk_port}/")
+                self.say(f"operator: http://127.0.0.1:{a.kiosk_port}/operator")
             dialogue = ["dialogue", *common, "--timeout-s", f"{a.timeout_s:g}"]
             for d in destinations:
                 dialogue += ["--destination", d]
@@ -432,6 +439,8 @@ class Demo:
                 f"{timeline.stamp()}  {'task succeeded' if ok else 'task did not succeed'} "
                 f"({', '.join(r.outcome for r in timeline.results)})"
             )
+            if a.kiosk:
+                self._serve_kiosk(timeline, stopped)
             if ok:
                 shutil.rmtree(self.log_dir, ignore_errors=True)
             else:
@@ -484,6 +493,21 @@ class Demo:
                 self.say(f"pictures of plan {i} not written: {str(exc).splitlines()[0]}")
                 continue
             self.say(f"pictures of plan {i} [{plan.request_id}]: {', '.join(map(str, paths))}")
+
+    def _serve_kiosk(self, timeline: Timeline, stopped: threading.Event) -> None:
+        """After the scripted visitor the kiosk stays open for people, until Ctrl-C."""
+        self.say(f"{timeline.stamp()}  the kiosk stays open for visitors; Ctrl-C to stop")
+        while not stopped.is_set():
+            dead = self.died()
+            if dead is not None:
+                self.say(f"{timeline.stamp()}  {dead.name} exited ({dead.proc.returncode})")
+                return
+            try:
+                key, payload, t = self._inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            for line in timeline.feed(key, payload, now=t):
+                self.say(line)
 
     def _drain(self, timeline: Timeline) -> None:
         while True:
@@ -556,6 +580,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "<pictures dir>/recordings)",
     )
     parser.add_argument("--no-record", action="store_true", help="record no MCAP files")
+    parser.add_argument(
+        "--kiosk",
+        action="store_true",
+        help="also serve the visitor kiosk and operator pages; they stay open until Ctrl-C",
+    )
+    parser.add_argument(
+        "--kiosk-port", type=int, default=8080, metavar="P", help="the kiosk's port (8080)"
+    )
     parser.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
 
 
@@ -566,5 +598,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < args.time_scale <= 1000.0:
         raise ValueError("--time-scale must be in (0, 1000]")
     check_answers(args.answer)
+    if not 0 < args.kiosk_port <= 65535:
+        raise ValueError("--kiosk-port must be in 1..65535")
     demo = Demo(args=args, out=sys.stdout)
     return demo.run()

@@ -52,6 +52,10 @@ class Keys:
         return f"{self.prefix}/task/plan"
 
     @property
+    def task_tree(self) -> str:
+        return f"{self.prefix}/task/tree"
+
+    @property
     def svp_plan(self) -> str:
         return f"{self.prefix}/svp/plan"
 
@@ -90,3 +94,5 @@ class Keys:
 
 #: Component names of the liveliness tokens ``guide/{r}/alive/{component}``.
 AGENT, SIM, DIALOGUE = "agent", "sim", "dialogue"
+#: The visitor kiosk's own token (it also holds ``DIALOGUE``: it plays the dialogue's part).
+KIOSK = "kiosk"

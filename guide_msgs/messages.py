@@ -123,6 +123,16 @@ class TaskResult(Message):
     visitor: Pose2 | None = None
 
 
+class TaskTree(Message):
+    """agent -> anyone (``task/tree``): the tree's unicode snapshot whenever a node's status
+    changes, at most a few times a second and dropped under congestion, so an operator sees
+    it tick (TaskStatus carries one only at phase changes)."""
+
+    request_id: str | None = None
+    tree: str = Field(max_length=200_000)
+    stamp: float | None = None  # seconds, sender's clock (time.time())
+
+
 class TaskPlan(Message):
     """agent -> anyone: each plan the supervisor made for a task (first plan and re-plans), so
     a person or a logger can see, and draw, what was decided and why (cost terms included)."""
@@ -211,6 +221,7 @@ __all__ = [
     "TaskPlan",
     "TaskResult",
     "TaskStatus",
+    "TaskTree",
     "Utterance",
     "UtteranceAct",
     "VisitorAnswer",
