@@ -162,6 +162,16 @@ def site(desk: Desk) -> Iterator[Site]:
         s.close()
 
 
+@pytest.fixture
+def fast_site(desk: Desk) -> Iterator[Site]:
+    """A site at time x20, for tests where no link drops while a wait runs."""
+    s = Site(desk=desk, time_scale=20.0)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
 def _heard_once_each(site: Site, dialogue: ScriptedDialogue, request_id: str) -> None:
     """The dialogue heard every utterance the agent said for the request, and each once."""
     said = [(u["act"], u["text"]) for u in site.recorder.on("dialogue/say")]
@@ -196,7 +206,8 @@ def test_a_router_that_dies_for_4_s_loses_nothing(site: Site, destination: str, 
     _heard_once_each(site, dialogue, result.request_id)
 
 
-def test_a_dialogue_that_connects_after_the_result_still_receives_it(site: Site) -> None:
+def test_a_dialogue_that_connects_after_the_result_still_receives_it(fast_site: Site) -> None:
+    site = fast_site
     """The visitor's screen was off the network when the task ended: its result is in the
     agent's publication cache, and a screen connecting later gets it from history."""
     request = GuidanceRequest(
@@ -226,7 +237,8 @@ def test_a_dialogue_that_connects_after_the_result_still_receives_it(site: Site)
         sub.undeclare()
 
 
-def test_a_request_sent_twice_gets_one_result(site: Site) -> None:
+def test_a_request_sent_twice_gets_one_result(fast_site: Site) -> None:
+    site = fast_site
     request = GuidanceRequest(
         request_id=f"twice-{uuid.uuid4().hex[:6]}", visitor_id="visitor", destination="hall"
     )
