@@ -1,12 +1,10 @@
-"""Test support: the desk scene and its planner; for the behaviour tests a scripted peer
+"""Test support: the desk scene and its planner, and for the behaviour tests a scripted peer
 playing navigation, gestures and perception and a harness that ticks one behaviour (or a small
-tree) on an in-memory port (no sockets); for the agent's tests Zenoh sessions on loopback and a
-recorder. The fixtures are in ``conftest.py``."""
+tree) on an in-memory port: no sockets (the agent's Zenoh helpers are in
+``tests/guide_agent/net.py``). The fixtures are in ``tests/conftest.py``."""
 
 from __future__ import annotations
 
-import json
-import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -17,15 +15,12 @@ from typing import Any, TypeVar
 
 import py_trees
 import pytest
-import zenoh
 from py_trees.common import Status
 
 from behaviours.base import TaskContext
 from behaviours.perception import WorldToBlackboard
 from behaviours.port import InMemoryPort, Outbound
 from behaviours.timeout import Timeout
-from guide_agent.transport import ZenohOptions, free_port, open_session
-from guide_msgs.keys import Keys
 from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
@@ -44,30 +39,6 @@ from svp.scenario import Scenario, load_scenario
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY, desk_scene
 
 N = TypeVar("N", bound=py_trees.behaviour.Behaviour)
-
-
-class Net:
-    """A hub session on a free loopback port and peers connected to it; all closed at the end."""
-
-    def __init__(self) -> None:
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        self._sessions: list[zenoh.Session] = []
-        self.hub = self._open(ZenohOptions(listen=(self.endpoint,)))
-
-    def _open(self, options: ZenohOptions) -> zenoh.Session:
-        s = open_session(options)
-        self._sessions.append(s)
-        return s
-
-    def peer(self) -> zenoh.Session:
-        return self._open(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(self.endpoint,)))
-
-    def close(self) -> None:
-        for s in reversed(self._sessions):
-            try:
-                s.close()
-            except Exception:
-                pass
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -289,37 +260,3 @@ class Harness:
 
     def close(self) -> None:
         self.executor.shutdown(wait=True, cancel_futures=True)
-
-
-class Recorder:
-    """Everything published under the robot's prefix, in arrival order (key suffix, JSON)."""
-
-    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self.keys = keys
-        self._lock = threading.Lock()
-        self.records: list[tuple[str, Any]] = []
-        self._sub = session.declare_subscriber(f"{keys.prefix}/**", self._on)
-
-    def _on(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
-        try:
-            data = json.loads(sample.payload.to_bytes())
-        except ValueError:
-            data = None
-        with self._lock:
-            self.records.append((key, data))
-
-    def on(self, key: str) -> list[Any]:
-        with self._lock:
-            return [d for k, d in self.records if k == key]
-
-    def wait_for(self, predicate: Callable[[Recorder], bool], guard_s: float = 10.0) -> bool:
-        give_up = time.monotonic() + guard_s
-        while time.monotonic() < give_up:
-            if predicate(self):
-                return True
-            time.sleep(0.01)
-        return predicate(self)
-
-    def close(self) -> None:
-        self._sub.undeclare()

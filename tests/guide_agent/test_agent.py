@@ -22,7 +22,8 @@ from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult
 from svp.models import PlanRequest, PlanResult, Point2
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
-from tests.behaviours.support import Desk, Net, Recorder, shared_desk
+from tests.behaviours.support import Desk, shared_desk
+from tests.guide_agent.net import Net, Recorder
 
 TIME_SCALE = 20.0
 

@@ -17,7 +17,7 @@ from guide_agent.bus import Bus
 from guide_agent.transport import decode
 from guide_msgs.keys import Keys
 from guide_msgs.messages import HumanState, NavGoal, NavState, VisitorAnswer
-from tests.behaviours.support import Net
+from tests.guide_agent.net import Net
 
 BAD_PAYLOADS = [
     b"",

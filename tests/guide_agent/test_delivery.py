@@ -37,7 +37,8 @@ from guide_msgs.keys import Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult
 from svp.models import Point2
 from tests.behaviours.scenes import VISITOR_XY
-from tests.behaviours.support import Desk, Recorder, shared_desk
+from tests.behaviours.support import Desk, shared_desk
+from tests.guide_agent.net import Recorder
 
 #: Slow enough that a 4 s outage is shorter than the 15 s answer wait (7.5 s wall).
 TIME_SCALE = 2.0

@@ -27,7 +27,8 @@ from guide_msgs.keys import SIM, Keys
 from svp.models import PlanRequest, PlanResult, Point2
 from svp.planner import Planner
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
-from tests.behaviours.support import Desk, Net, Recorder, shared_desk
+from tests.behaviours.support import Desk, shared_desk
+from tests.guide_agent.net import Net, Recorder
 from tests.guide_agent.test_agent import TIME_SCALE, System, acts, agent_alive, near
 
 #: Silence is never what ends a task here (1000 world s = 50 wall s at x20).

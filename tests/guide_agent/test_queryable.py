@@ -16,7 +16,8 @@ from guide_agent.config import AgentConfig
 from guide_msgs.keys import AGENT, Keys
 from svp.models import PlanResult
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
-from tests.behaviours.support import Desk, Net, shared_desk
+from tests.behaviours.support import Desk, shared_desk
+from tests.guide_agent.net import Net
 
 
 @pytest.fixture(scope="module")

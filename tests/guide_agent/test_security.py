@@ -27,12 +27,13 @@ from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue, wait_for_token
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.node import World
-from guide_agent.transport import ZenohOptions, open_session
+from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, VisitorAnswer
 from svp.models import Point2
 from tests.behaviours.scenes import VISITOR_XY
-from tests.behaviours.support import Desk, Recorder, free_port, shared_desk
+from tests.behaviours.support import Desk, shared_desk
+from tests.guide_agent.net import Recorder
 from tests.guide_agent.test_agent import TIME_SCALE, System, agent_alive
 
 
