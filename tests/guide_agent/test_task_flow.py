@@ -197,7 +197,9 @@ def test_unknown_destination_is_rejected_with_a_reason(
 def test_visitor_stops_following_replan_then_fail_back_at_base(
     in_hall: Callable[..., TaskSystem],
 ) -> None:
-    system = in_hall(world=world_config(follow="stop-after:0.3"))
+    # 0.05 s of walking (4 cm): never enough to reach a placement the plan guides to (>= 0.5 m
+    # away, arrival within 0.6 m), whatever the timing of the ticks
+    system = in_hall(world=world_config(follow="stop-after:0.05"))
     [result] = system.ask(["exit"], timeout_s=60.0)
     assert result.outcome == "failed"
     assert result.reason

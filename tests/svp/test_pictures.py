@@ -233,7 +233,10 @@ def test_bad_input_exits_2_with_one_line(
     rc = svp_main(["render", str(root), *args, "--out", str(tmp_path), "--cache-dir", str(cache)])
     err = capsys.readouterr().err
     assert rc == 2
-    assert err.count("\n") == 1 and expected in err and "Traceback" not in err
+    # the first test to need the grids may see their progress bar first (\r-redrawn, one
+    # line); what a person reads after it is the one error line
+    lines = [line for line in err.split("\n") if line and "\r" not in line]
+    assert len(lines) == 1 and expected in lines[0] and "Traceback" not in err
 
 
 def _no_solution(scenario: Scenario) -> tuple[PlanRequest, PlanResult]:
