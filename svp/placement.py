@@ -164,7 +164,8 @@ def exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[flo
     if cell is not None and nav.free[cell] and math.isfinite(float(d_visitor[cell])):
         return (float(x), float(y))
     X, Y = nav.centers()
-    d2 = np.where(np.isfinite(d_visitor), (X - x) ** 2 + (Y - y) ** 2, np.inf)
+    # hypot, not a sum of squares: a point 1e308 m off the map still has a nearest cell
+    d2 = np.where(np.isfinite(d_visitor), np.hypot(X - x, Y - y), np.inf)
     best = int(np.argmin(d2))
     if not math.isfinite(float(d2.flat[best])):
         raise RequestError(f"destination ({x:.2f}, {y:.2f}): no free cell is reachable")
