@@ -164,8 +164,10 @@ def exit_point(nav: Any, x: float, y: float, d_visitor: np.ndarray) -> tuple[flo
     if cell is not None and nav.free[cell] and math.isfinite(float(d_visitor[cell])):
         return (float(x), float(y))
     X, Y = nav.centers()
-    # hypot, not a sum of squares: a point 1e308 m off the map still has a nearest cell
-    d2 = np.where(np.isfinite(d_visitor), np.hypot(X - x, Y - y), np.inf)
+    # distances scaled by the point's magnitude (the same order): a point 1e308 m off the map
+    # still has a nearest cell, where squares would overflow to inf
+    scale = max(1.0, abs(float(x)), abs(float(y)))
+    d2 = np.where(np.isfinite(d_visitor), np.hypot((X - x) / scale, (Y - y) / scale), np.inf)
     best = int(np.argmin(d2))
     if not math.isfinite(float(d2.flat[best])):
         raise RequestError(f"destination ({x:.2f}, {y:.2f}): no free cell is reachable")
