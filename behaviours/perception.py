@@ -1,4 +1,5 @@
-"""The visitor as perception reports it (``perception/human/{visitor_id}``, HumanState).
+"""What the world reports, onto the blackboard, and the visitor as perception reports it
+(``perception/human/{visitor_id}``, HumanState): located, following, arrived, lost.
 
 Defaults follow the supervisor the authors drove their planner with (FACTS.md): perception is
 lost after 10 s without a HumanState.
