@@ -32,6 +32,7 @@ import zenoh
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
 from tests.guide_agent.test_agent import System, agent_alive
 
@@ -579,7 +580,6 @@ def test_fuzzed_plan_queries_get_one_single_line_reply_error_each(
     assert len(sent) >= EXAMPLES
     assert_every_kind_was_made([c for c, _ in sent])
     n_bad = 0
-    planned = 0
     for c, handler in sent:
         replies = list(handler)
         assert len(replies) == 1, (c.corruption, c.payload[:200])
@@ -600,8 +600,12 @@ def test_fuzzed_plan_queries_get_one_single_line_reply_error_each(
         else:
             result = json.loads(reply.ok.payload.to_bytes())
             assert result["status"] in ("ok", "no_solution"), result
-            planned += 1
-    assert planned > 0, "some valid requests were planned"
+    # how many random valid requests land on the map and find the queue free is chance (a
+    # burst fills the 32 places): a known-good request after the burst must be planned
+    control = s.desk.planner.request_for("office", guide_xy=BASE_XY, visitor_xy=VISITOR_XY)
+    (answer,) = list(client.get(s.keys.svp_plan, payload=control.model_dump_json(), timeout=30.0))
+    assert answer.ok is not None, answer.err.payload.to_string() if answer.err else ""
+    assert json.loads(answer.ok.payload.to_bytes())["status"] == "ok"
 
     def invalid_records() -> list[logging.LogRecord]:
         return [
