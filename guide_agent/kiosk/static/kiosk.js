@@ -39,7 +39,13 @@
 
   function connect() {
     ws = new WebSocket(wsUrl());
-    ws.onopen = () => { connection.textContent = ""; retryMs = 500; };
+    ws.onopen = () => {
+      connection.textContent = "";
+      retryMs = 500;
+      // a visitor who asked before the page reached the robot is not ignored: the question
+      // goes now (answers are not kept: a question is only answered while it is on screen)
+      if (pendingAsk !== null) { const m = pendingAsk; pendingAsk = null; send(m); }
+    };
     ws.onmessage = (event) => {
       try { handle(JSON.parse(event.data)); } catch (err) { console.error(err); }
     };
@@ -55,12 +61,19 @@
     };
   }
 
+  let pendingAsk = null; // an ask made while the page was not connected: sent on connect
+
   function send(message) {
     if (ws && ws.readyState === WebSocket.OPEN) {
       ws.send(JSON.stringify(message));
       return true;
     }
-    connection.textContent = "Not connected to the robot yet. Please wait a moment.";
+    if (message.type === "ask") {
+      pendingAsk = message;
+      connection.textContent = "Reaching the robot… your question will follow in a moment.";
+    } else {
+      connection.textContent = "Not connected to the robot yet. Please wait a moment.";
+    }
     return false;
   }
 
