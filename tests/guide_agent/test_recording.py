@@ -289,7 +289,9 @@ def test_replay_prints_the_timeline_in_order(
 def test_a_queued_request_opens_its_file_with_the_request_and_a_rejection_gets_a_small_file(
     recorded: Callable[..., Recorded],
 ) -> None:
-    r = recorded(answer_timeout_s=5.0)  # nobody answers: each task fails after its checks
+    # nobody answers: each task fails after its checks; the first lasts long enough (2 wall s
+    # at x20) for the second request to arrive while it is served, however loaded the machine
+    r = recorded(answer_timeout_s=40.0)
     sender = r.system.net.session()
     pub = sender.declare_publisher(r.system.keys.dialogue_request)
     time.sleep(0.5)  # the route to the agent exists
