@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
         with stop_on_signals() as stop:
             log.info("router listening on %s", ", ".join(options.listen))
             print(f"router listening on {', '.join(options.listen)}", flush=True)
-            stop.wait()
+            while not stop.wait(0.5):  # short waits: the signal is seen at once
+                pass
     finally:
         session.close()
     return 0

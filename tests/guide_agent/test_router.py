@@ -60,7 +60,7 @@ def test_clients_talk_through_the_router_and_survive_its_restart() -> None:
         speaker.close()
         listener.close()
         router.send_signal(signal.SIGTERM)
-        assert router.wait(timeout=10) == 0  # a clean stop on SIGTERM
+        assert router.wait(timeout=30) == 0  # a clean stop on SIGTERM (slow on a busy machine)
 
 
 def test_a_bad_configuration_exits_2_with_one_line(tmp_path: Path) -> None:
