@@ -1,5 +1,6 @@
-"""The two shipped places as built: sizes, walls, lintels, sill, landmarks, routes, presets,
-reachability, and generators that reproduce the committed files byte for byte."""
+"""The two paper places as built: sizes, walls, lintels, sill, landmarks, routes, presets,
+reachability; and generators that reproduce the committed files byte for byte (the terminal's
+too: its own checks are in test_terminal.py)."""
 
 from __future__ import annotations
 
@@ -33,7 +34,10 @@ def _node_bounds(scenario: Scenario, node: str) -> np.ndarray:
     return np.asarray(scenario.node_meshes[node].bounds)
 
 
-@pytest.mark.parametrize(("script", "name"), [("make_mall.py", "mall"), ("make_lab.py", "lab")])
+@pytest.mark.parametrize(
+    ("script", "name"),
+    [("make_mall.py", "mall"), ("make_lab.py", "lab"), ("make_terminal.py", "terminal")],
+)
 def test_generators_reproduce_the_committed_files(tmp_path: Path, script: str, name: str) -> None:
     """The place is its script: running it again writes exactly the committed bytes."""
     subprocess.run(
