@@ -60,7 +60,13 @@ def test_clients_talk_through_the_router_and_survive_its_restart() -> None:
         speaker.close()
         listener.close()
         router.send_signal(signal.SIGTERM)
-        assert router.wait(timeout=30) == 0  # a clean stop on SIGTERM (slow on a busy machine)
+        try:
+            rc = router.wait(timeout=30)  # a clean stop on SIGTERM (slow on a busy machine)
+        except subprocess.TimeoutExpired:
+            router.kill()  # never leave a router behind the test
+            router.wait()
+            raise
+        assert rc == 0
 
 
 def test_a_bad_configuration_exits_2_with_one_line(tmp_path: Path) -> None:
