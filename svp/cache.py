@@ -6,6 +6,12 @@ backend and its settings, a format version and a hash of the source of every mod
 computes the grids, so changing any of them (an edited ray caster included) builds a new file.
 Files are written through a temporary file and ``os.replace``: two processes never read half a
 file.
+
+The visibility grid is stored per landmark, over the window of cells where it is seen, as
+16-bit score codes (``svp.quantise``: within 0.012 % of the ray caster's values); a load reads
+the navigation grid and the windows' table, and each landmark's window when the planner first
+asks for it. A fresh build gives back what the file holds, so the first plan and every later
+one see the same values.
 """
 
 from __future__ import annotations
@@ -26,16 +32,22 @@ from pathlib import Path
 import numpy as np
 
 from svp.navgrid import NavGrid, build_navgrid
+from svp.npzstore import LazyNpz, write_npz_atomic
 from svp.scenario import Scenario
-from svp.visibility import BACKENDS, VisibilityGrid, write_npz_atomic
+from svp.visibility import BACKENDS, VisibilityGrid
 
 log = logging.getLogger(__name__)
 
-#: Bump when the content of a cache file changes meaning.
-CACHE_FORMAT_VERSION = 2
+#: Bump when the content of a cache file changes meaning (3: per-landmark windows of 16-bit
+#: codes, read lazily; 2 held the dense float32 grid, and is rebuilt).
+CACHE_FORMAT_VERSION = 3
+
+#: Whether cache files are deflated (half the size; each landmark read on demand) or stored
+#: (memory-mapped on load).
+CACHE_COMPRESSED = True
 
 #: Modules whose code decides what the grids hold (backend modules are added per backend).
-_GRID_MODULES = ("svp.scenario", "svp.navgrid", "svp.raycast", "svp.visibility")
+_GRID_MODULES = ("svp.scenario", "svp.navgrid", "svp.raycast", "svp.visibility", "svp.quantise")
 
 #: Grid parameters not in the scenario's [grid] table (documented defaults).
 AGENT_RADIUS_M = 0.3
@@ -150,7 +162,8 @@ def cache_path(scenario: Scenario, key: str, cache_dir: Path) -> Path:
     return cache_dir / f"{safe}-{key[:24]}.npz"
 
 
-def save_grids(path: Path, grids: Grids) -> None:
+def save_grids(path: Path, grids: Grids, *, compress: bool = CACHE_COMPRESSED) -> None:
+    """The navigation grid and the visibility grid, quantised, in one npz file."""
     nav = grids.navgrid
     meta = {
         "format": CACHE_FORMAT_VERSION,
@@ -159,24 +172,30 @@ def save_grids(path: Path, grids: Grids) -> None:
         "floor_z": nav.floor_z,
     }
     arrays = {"nav_meta": np.array(json.dumps(meta)), "nav_free": nav.free}
-    arrays.update(grids.visibility.to_arrays(prefix="vis_"))
-    write_npz_atomic(path, arrays)
+    arrays.update(grids.visibility.to_arrays(prefix="vis_", quantise=True))
+    write_npz_atomic(path, arrays, compress=compress)
 
 
 def load_grids(path: Path) -> Grids:
-    with np.load(path, allow_pickle=False) as z:
+    """The grids of a cache file: the navigation grid now, each landmark's visibility window
+    when first asked for (the file stays open while the grid lives)."""
+    z = LazyNpz(path)
+    try:
         meta = json.loads(str(z["nav_meta"]))
         if meta.get("format") != CACHE_FORMAT_VERSION:
             raise ValueError(f"cache format {meta.get('format')} is not {CACHE_FORMAT_VERSION}")
         nav = NavGrid(
             origin_xy=(float(meta["origin_xy"][0]), float(meta["origin_xy"][1])),
             resolution_m=float(meta["resolution_m"]),
-            free=np.asarray(z["nav_free"], dtype=bool),
+            free=np.array(z["nav_free"], dtype=bool),
             floor_z=float(meta["floor_z"]),
         )
-        vis = VisibilityGrid.from_arrays(z, prefix="vis_")
-    if vis.shape != nav.shape:
-        raise ValueError("visibility and navigation grids differ in shape")
+        vis = VisibilityGrid.from_arrays(z, prefix="vis_", lazy=True)
+        if vis.shape != nav.shape:
+            raise ValueError("visibility and navigation grids differ in shape")
+    except BaseException:
+        z.close()
+        raise
     return Grids(navgrid=nav, visibility=vis)
 
 
@@ -190,10 +209,12 @@ def load_or_build_grids(
     progress: bool = False,
     workers: int = 2,
     rebuild: bool = False,
+    scheduler: str | None = None,
 ) -> Grids:
     """The scenario's grids from the cache, built (and cached) when missing or stale.
 
     Defaults come from the scenario's ``[grid]`` table. ``rebuild`` ignores a cached file.
+    ``scheduler``: build the visibility grid on that dask.distributed cluster (same grids).
     """
     build_vis = _backend(backend)
     res = float(resolution_m if resolution_m is not None else scenario.spec.grid.resolution_m)
@@ -230,9 +251,10 @@ def load_or_build_grids(
         min_score=MIN_SCORE,
         workers=workers,
         progress=progress,
+        **({} if scheduler is None else {"scheduler": scheduler}),
     )
-    grids = Grids(navgrid=nav, visibility=vis)
-    save_grids(path, grids)
+    save_grids(path, Grids(navgrid=nav, visibility=vis))
+    grids = load_grids(path)
     log.info(
         "grids of %s built in %.1f s and cached in %s",
         scenario.name,

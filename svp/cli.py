@@ -53,6 +53,13 @@ def _precompute(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.workers < 1:
         raise _BadInputError(f"--workers must be at least 1, not {args.workers}")
+    if args.scheduler is not None and args.backend != "ray":
+        raise _BadInputError("--scheduler runs the ray backend only, not --backend render")
+    res = float(args.resolution_m or scenario.spec.grid.resolution_m)
+    wanted = [float(h) for h in (args.eye_heights_m or scenario.spec.grid.eye_heights_m)]
+    cache_dir = args.cache_dir or default_cache_dir()
+    key = cache_key(scenario, resolution_m=res, eye_heights_m=wanted, backend=args.backend)
+    cached = not args.rebuild and cache_path(scenario, key, cache_dir).is_file()
     t0 = time.perf_counter()
     grids = load_or_build_grids(
         scenario,
@@ -63,6 +70,7 @@ def _precompute(args: argparse.Namespace) -> int:
         progress=True,
         workers=args.workers,
         rebuild=args.rebuild,
+        scheduler=args.scheduler,
     )
     elapsed = time.perf_counter() - t0
     nav, vis = grids.navgrid, grids.visibility
@@ -70,12 +78,21 @@ def _precompute(args: argparse.Namespace) -> int:
     key = cache_key(
         scenario, resolution_m=nav.resolution_m, eye_heights_m=heights, backend=args.backend
     )
-    path = cache_path(scenario, key, args.cache_dir or default_cache_dir())
+    path = cache_path(scenario, key, cache_dir)
     ny, nx = nav.shape
+    how = (
+        " (from the cache)"
+        if cached
+        else f" on the cluster at {args.scheduler}"
+        if args.scheduler
+        else ""
+    )
+    size = f"{path.stat().st_size / 1e6:.2f} MB" if path.is_file() else "not written"
     print(
         f"{scenario.name}: grids at {nav.resolution_m:g} m ({nx} x {ny} cells, "
         f"{int(nav.free.sum())} free; {len(vis.landmark_names)} landmarks; eye heights "
-        f"{', '.join(f'{h:g}' for h in heights)} m) in {elapsed:.1f} s; cache: {path}"
+        f"{', '.join(f'{h:g}' for h in heights)} m) in {elapsed:.1f} s{how}; {size}; "
+        f"cache: {path}"
     )
     from svp.routes.graph import build_route_graph
 
@@ -274,6 +291,13 @@ def build_parser(render_error: str | None = None) -> _Parser:
         "--eye-heights-m", type=float, nargs="+", default=None, help="eye heights to precompute"
     )
     p.add_argument("--workers", type=int, default=2, help="processes for the visibility grid")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the ray casting on this dask.distributed cluster (tcp://HOST:8786; needs "
+        "the [cluster] extra; docs/CLUSTER.md) instead of --workers local processes",
+    )
     p.add_argument("--rebuild", action="store_true", help="ignore the cache and rebuild")
     _add_grid_options(p)
     p.set_defaults(_run=_precompute)

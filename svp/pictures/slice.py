@@ -36,7 +36,7 @@ def slice_scores(visgrid: Any, landmark: str, eye_height_m: float) -> tuple[np.n
         raise RequestError(f"unknown landmark {landmark!r} (known: {', '.join(sorted(names))})")
     li = names.index(landmark)
     heights = np.asarray(visgrid.eye_heights_m, dtype=float)
-    sr = np.asarray(visgrid.solid_angle_sr[li], dtype=float)
+    sr = np.asarray(visgrid.layers_sr(li), dtype=float)
     close = np.flatnonzero(np.isclose(heights, eye_height_m, atol=1e-6))
     if len(close):
         return sr[int(close[0])] / VISIBILITY_UNIT_SR, f"{eye_height_m:g} m"

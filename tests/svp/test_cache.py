@@ -3,6 +3,7 @@ changes, never half-written, backends looked up (and imported) by name."""
 
 from __future__ import annotations
 
+import copy
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -231,6 +232,8 @@ def test_changed_grid_code_rebuilds(
     def find_spec(name: str, *args: Any) -> Any:
         spec = original_find_spec(name, *args)
         if name == "svp.raycast" and spec is not None:
+            # a copy: find_spec hands out the imported module's own __spec__
+            spec = copy.copy(spec)
             spec.origin = str(edited)
         return spec
 
