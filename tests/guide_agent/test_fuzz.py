@@ -508,7 +508,9 @@ def settle(predicate: Callable[[], bool], guard_s: float = 20.0) -> bool:
 def assert_every_kind_was_made(cases: list[Case]) -> Counter[str | None]:
     """Valid messages and every corruption of bytes were sent, and many of fields."""
     made = Counter(c.corruption for c in cases)
-    assert made[None] >= 30, made
+    # valid ones are drawn about 3 % of the time (29 to 40 of 1,000 seen): 10 is a floor that
+    # proves they were sent without making the draw's luck a failure
+    assert made[None] >= 10, made
     assert all(made[k] >= 10 for k in BYTE_CORRUPTIONS), made
     assert sum(made[k] for k in FIELD_CORRUPTIONS) >= 200, made
     return made
