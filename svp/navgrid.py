@@ -9,7 +9,9 @@ that thin walls and narrow doors come out right whatever the cell size:
 * horizontal cross-sections of the mesh at several heights in the band are rasterised
   (meshes need not be watertight: a wall is its faces, not its volume);
 * downward rays from head height catch anything whose top lies in the band (tables, boxes);
-* obstacles and missing floor are grown by the agent's radius (an exact distance transform).
+* obstacles and missing floor are grown by the agent's radius: a cell is free when no bad
+  sub-cell lies within it of the cell's centre (what an exact distance transform would say),
+  and only those sub-cells are decided, a band of rows at a time, so memory stays bounded.
 
 Shortest path lengths use Dijkstra on the 8-connected free cells with true diagonal lengths and
 no corner cutting past a blocked cell; the sparse graph is built once per grid.
@@ -25,7 +27,6 @@ from functools import cached_property
 
 import numpy as np
 import trimesh
-from scipy import ndimage
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -335,13 +336,13 @@ def _enclosed(mesh: trimesh.Trimesh, points: np.ndarray, *, chunk: int = 1 << 20
     return out
 
 
-def _rasterise_segments(
-    segments_xy: np.ndarray, *, xmin: float, ymin: float, spacing_m: float, shape: tuple[int, int]
-) -> np.ndarray:
-    """bool [sy, sx]: sub-cells touched by densely sampled points of the 2-D segments."""
-    mask = np.zeros(shape, dtype=bool)
+def _segment_samples(
+    segments_xy: np.ndarray, *, xmin: float, ymin: float, spacing_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(iy, ix) int64 of the sub-cells touched by densely sampled points of the 2-D segments
+    (at most half a sub-cell apart), sorted by row so that a band of rows is one slice."""
     if len(segments_xy) == 0:
-        return mask
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     a, b = segments_xy[:, 0, :], segments_xy[:, 1, :]
     length = np.linalg.norm(b - a, axis=1)
     m = np.ceil(length / (0.5 * spacing_m)).astype(np.int64) + 1  # samples per segment
@@ -351,9 +352,22 @@ def _rasterise_segments(
     pts = a[seg] + (b[seg] - a[seg]) * t[:, None]
     ix = np.floor((pts[:, 0] - xmin) / spacing_m).astype(np.int64)
     iy = np.floor((pts[:, 1] - ymin) / spacing_m).astype(np.int64)
-    ok = (ix >= 0) & (ix < shape[1]) & (iy >= 0) & (iy < shape[0])
-    mask[iy[ok], ix[ok]] = True
-    return mask
+    order = np.argsort(iy, kind="stable")
+    return iy[order], ix[order]
+
+
+def _disk_offsets(radius_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(di, dj) of the sub-cells whose centres lie within ``radius_m`` of a sub-cell's centre:
+    the same test an exact Euclidean distance transform of the sub-grid makes."""
+    n = int(math.floor(radius_m / spacing_m)) + 1
+    di, dj = np.mgrid[-n : n + 1, -n : n + 1]
+    inside = np.sqrt((di * di + dj * dj).astype(np.float64)) * spacing_m <= radius_m
+    return di[inside].astype(np.int64), dj[inside].astype(np.int64)
+
+
+#: Sub-cells decided per band of cell rows: bounds the memory of a build (about 100 bytes
+#: each) whatever the floor's size.
+SUBCELLS_PER_BAND = 1 << 21
 
 
 def build_navgrid(
@@ -364,7 +378,12 @@ def build_navgrid(
     clearance_height_m: float = 1.8,
     step_height_m: float = 0.1,
 ) -> NavGrid:
-    """Derive the navigation grid from the scenario's mesh (see the module docstring)."""
+    """Derive the navigation grid from the scenario's mesh (see the module docstring).
+
+    Only a cell's centre is ever asked whether it is free, so only the sub-cells within
+    ``agent_radius_m`` of some centre are decided (under half of them at the default 0.3 m
+    radius and 0.8 m cells), a band of cell rows at a time.
+    """
     if not resolution_m > 0.0:
         raise ValueError(f"resolution_m must be positive, not {resolution_m}")
     if not 0.0 <= step_height_m < clearance_height_m:
@@ -383,36 +402,9 @@ def build_navgrid(
     if k % 2 == 0:
         k += 1
     spacing = resolution_m / k
-    sub_shape = (ny * k, nx * k)
-    xs = xmin + (np.arange(sub_shape[1]) + 0.5) * spacing
-    ys = ymin + (np.arange(sub_shape[0]) + 0.5) * spacing
-    SX, SY = np.meshgrid(xs, ys)
-    n_sub = SX.size
+    sub_ny, sub_nx = ny * k, nx * k
 
-    def rays_from(z: float, dz: float) -> tuple[np.ndarray, np.ndarray]:
-        o = np.stack([SX.ravel(), SY.ravel(), np.full(n_sub, z)], axis=1)
-        d = np.zeros_like(o)
-        d[:, 2] = dz
-        return o, d
-
-    # floor under the sub-cell: the first surface below just-above-floor is at floor level
-    o, d = rays_from(floor_z + step_height_m + 1e-3, -1.0)
-    z_floor = _first_hit_z(mesh, o, d).reshape(sub_shape)
-    tol = max(step_height_m, 0.02)
-    has_floor = np.abs(z_floor - floor_z) <= tol  # NaN compares False: no floor
-
-    # anything whose top lies in the band, seen from head height
-    o, d = rays_from(floor_z + clearance_height_m, -1.0)
-    z_top = _first_hit_z(mesh, o, d).reshape(sub_shape)
-    blocked = z_top > floor_z + step_height_m + 1e-3  # NaN -> False
-
-    # inside a closed solid (a shop block, a thick pillar): from the middle of the band, the
-    # first faces above and below are both seen from behind. The cross-sections only give
-    # such a solid's outline, which would leave its inside as a free, unreachable island.
-    o, _ = rays_from(floor_z + (step_height_m + clearance_height_m) / 2.0, 1.0)
-    blocked |= _enclosed(mesh, o).reshape(sub_shape)
-
-    # cross-sections of the band
+    # cross-sections of the band between step and head height, as touched sub-cells
     band = clearance_height_m - step_height_m
     n_planes = max(3, math.ceil(band / 0.25) + 1)
     heights = floor_z + np.linspace(step_height_m + 0.02, clearance_height_m - 0.01, n_planes)
@@ -423,19 +415,34 @@ def build_navgrid(
         )
         if len(lines):
             segs.append(np.asarray(lines)[:, :, :2])
-    if segs:
-        blocked |= _rasterise_segments(
-            np.concatenate(segs), xmin=xmin, ymin=ymin, spacing_m=spacing, shape=sub_shape
-        )
+    seg_iy, seg_ix = _segment_samples(
+        np.concatenate(segs) if segs else np.zeros((0, 2, 2)),
+        xmin=xmin,
+        ymin=ymin,
+        spacing_m=spacing,
+    )
 
-    # grow obstacles and missing floor by the agent's radius
-    bad = blocked | ~has_floor
-    if bad.any() and agent_radius_m > 0.0:
-        dist = ndimage.distance_transform_edt(~bad) * spacing
-        bad = dist <= agent_radius_m
-    free_sub = ~bad
-    c = k // 2
-    free = np.ascontiguousarray(free_sub[c::k, c::k][:ny, :nx])
+    di, dj = _disk_offsets(agent_radius_m, spacing)
+    reach = int(np.abs(di).max())
+    rows_per_band = max(1, SUBCELLS_PER_BAND // max(1, len(di) * nx))
+    free = np.zeros((ny, nx), dtype=bool)
+    for r0 in range(0, ny, rows_per_band):
+        r1 = min(ny, r0 + rows_per_band)
+        free[r0:r1] = _free_cells_of_band(
+            mesh,
+            rows=(r0, r1),
+            nx=nx,
+            k=k,
+            spacing_m=spacing,
+            origin_xy=(xmin, ymin),
+            sub_shape=(sub_ny, sub_nx),
+            offsets=(di, dj),
+            reach=reach,
+            segment_cells=(seg_iy, seg_ix),
+            floor_z=floor_z,
+            step_height_m=step_height_m,
+            clearance_height_m=clearance_height_m,
+        )
     grid = NavGrid(
         origin_xy=(xmin + resolution_m / 2.0, ymin + resolution_m / 2.0),
         resolution_m=float(resolution_m),
@@ -449,9 +456,82 @@ def build_navgrid(
         ny,
         resolution_m,
         int(free.sum()),
-        sub_shape[1],
-        sub_shape[0],
+        sub_nx,
+        sub_ny,
         spacing,
         time.perf_counter() - t0,
     )
     return grid
+
+
+def _free_cells_of_band(
+    mesh: trimesh.Trimesh,
+    *,
+    rows: tuple[int, int],
+    nx: int,
+    k: int,
+    spacing_m: float,
+    origin_xy: tuple[float, float],
+    sub_shape: tuple[int, int],
+    offsets: tuple[np.ndarray, np.ndarray],
+    reach: int,
+    segment_cells: tuple[np.ndarray, np.ndarray],
+    floor_z: float,
+    step_height_m: float,
+    clearance_height_m: float,
+) -> np.ndarray:
+    """bool [r1 - r0, nx]: whether each cell of cell rows ``rows`` is free. A sub-cell is bad
+    without floor (within ``step_height_m``) or with something in the band above it; a cell is
+    free when no bad sub-cell lies within the agent's radius (``offsets``) of its centre."""
+    r0, r1 = rows
+    sub_ny, sub_nx = sub_shape
+    di, dj = offsets
+    c = k // 2
+    # the band's sub-rows, with the disks' reach above and below, clipped to the grid
+    s0 = max(0, r0 * k + c - reach)
+    s1 = min(sub_ny, (r1 - 1) * k + c + reach + 1)
+    h = s1 - s0
+    cy = (np.arange(r0, r1) * k + c)[:, None, None]  # [rows, 1, 1] global sub-row of centres
+    cx = (np.arange(nx) * k + c)[None, :, None]  # [1, nx, 1]
+    gy = cy + di[None, None, :]  # [rows, 1, m]
+    gx = cx + dj[None, None, :]  # [1, nx, m]
+    inside = (gy >= 0) & (gy < sub_ny) & (gx >= 0) & (gx < sub_nx)  # [rows, nx, m]
+    local = np.where(inside, (gy - s0) * sub_nx + gx, -1)  # flat index in the band
+    mark = np.zeros(h * sub_nx, dtype=bool)
+    mark[local[inside]] = True
+    needed = np.flatnonzero(mark)
+    iy = needed // sub_nx
+    ix = needed % sub_nx
+    n = len(needed)
+    x = origin_xy[0] + (ix + 0.5) * spacing_m
+    y = origin_xy[1] + (s0 + iy + 0.5) * spacing_m
+
+    def rays_from(z: float) -> np.ndarray:
+        return np.stack([x, y, np.full(n, z)], axis=1)
+
+    down = np.zeros((n, 3))
+    down[:, 2] = -1.0
+    # floor under the sub-cell: the first surface below just-above-floor is at floor level
+    z_floor = _first_hit_z(mesh, rays_from(floor_z + step_height_m + 1e-3), down)
+    tol = max(step_height_m, 0.02)
+    bad = ~(np.abs(z_floor - floor_z) <= tol)  # NaN compares False: no floor
+    # anything whose top lies in the band, seen from head height
+    z_top = _first_hit_z(mesh, rays_from(floor_z + clearance_height_m), down)
+    bad |= z_top > floor_z + step_height_m + 1e-3  # NaN -> False
+    # inside a closed solid (a shop block, a thick pillar): from the middle of the band, the
+    # first faces above and below are both seen from behind. The cross-sections only give
+    # such a solid's outline, which would leave its inside as a free, unreachable island.
+    bad |= _enclosed(mesh, rays_from(floor_z + (step_height_m + clearance_height_m) / 2.0))
+    # the band's cross-sections
+    seg_iy, seg_ix = segment_cells
+    lo, hi = np.searchsorted(seg_iy, [s0, s1])
+    sy, sx = seg_iy[lo:hi], seg_ix[lo:hi]
+    ok = (sx >= 0) & (sx < sub_nx)
+    mark[:] = False
+    mark[(sy[ok] - s0) * sub_nx + sx[ok]] = True
+    bad |= mark[needed]
+
+    mark[:] = False
+    mark[needed] = bad
+    hits = np.where(inside, mark[np.maximum(local, 0)], False)
+    return np.asarray(~hits.any(axis=2))

@@ -181,3 +181,72 @@ def test_exit_point_of_a_destination_off_the_grid(
     assert not (8.0 <= ex <= 11.0 and 2.0 <= ey <= 6.0)
     assert math.isfinite(room.distances_from(2.0, 2.0)[room.cell_of(ex, ey)])
     assert math.hypot(ex - 9.4, ey - 4.2) < 2.3
+
+
+def _dense_reference(
+    scenario: Scenario, *, resolution_m: float, agent_radius_m: float
+) -> np.ndarray:
+    """The module docstring's rule decided on EVERY sub-cell at once and grown by scipy's exact
+    Euclidean distance transform, then sampled at the cell centres: the straightforward (and
+    memory-hungry) build the banded one must equal, cell for cell."""
+    import trimesh
+    from scipy import ndimage
+
+    from svp.navgrid import SUBGRID_SPACING_M, _enclosed, _first_hit_z
+
+    mesh, z0 = scenario.mesh, scenario.floor_z
+    xmin, ymin, xmax, ymax = scenario.bounds_xy
+    nx = max(1, math.ceil((xmax - xmin) / resolution_m - 1e-9))
+    ny = max(1, math.ceil((ymax - ymin) / resolution_m - 1e-9))
+    k = max(1, math.ceil(resolution_m / min(SUBGRID_SPACING_M, agent_radius_m / 3.0) - 1e-9))
+    k += 1 - k % 2
+    sp = resolution_m / k
+    sx, sy = np.meshgrid(
+        xmin + (np.arange(nx * k) + 0.5) * sp, ymin + (np.arange(ny * k) + 0.5) * sp
+    )
+
+    def at(z: float) -> np.ndarray:
+        return np.stack([sx.ravel(), sy.ravel(), np.full(sx.size, z)], axis=1)
+
+    down = np.tile([0.0, 0.0, -1.0], (sx.size, 1))
+    bad = ~(np.abs(_first_hit_z(mesh, at(z0 + 0.101), down) - z0) <= 0.1)
+    bad |= _first_hit_z(mesh, at(z0 + 1.8), down) > z0 + 0.101
+    bad |= _enclosed(mesh, at(z0 + 0.95))
+    bad = bad.reshape(sx.shape)
+    for h in z0 + np.linspace(0.12, 1.79, max(3, math.ceil(1.7 / 0.25) + 1)):
+        for a, b in np.asarray(
+            trimesh.intersections.mesh_plane(mesh, plane_normal=[0, 0, 1], plane_origin=[0, 0, h])
+        )[:, :, :2]:
+            n = int(np.ceil(np.linalg.norm(b - a) / (0.5 * sp))) + 1
+            p = a + (b - a) * np.linspace(0.0, 1.0, n)[:, None]
+            ix, iy = (
+                np.floor((p[:, 0] - xmin) / sp).astype(int),
+                np.floor((p[:, 1] - ymin) / sp).astype(int),
+            )
+            ok = (ix >= 0) & (ix < nx * k) & (iy >= 0) & (iy < ny * k)
+            bad[iy[ok], ix[ok]] = True
+    grown = ndimage.distance_transform_edt(~bad) * sp <= agent_radius_m
+    return ~grown[k // 2 :: k, k // 2 :: k][:ny, :nx]
+
+
+@pytest.mark.parametrize("scene", ["door_scenario", "hole_scenario"])
+@pytest.mark.parametrize(("resolution_m", "agent_radius_m"), [(0.4, 0.3), (0.25, 0.3), (0.5, 0.45)])
+def test_banded_build_equals_the_dense_sub_grid_across_band_edges(
+    request: pytest.FixtureRequest,
+    monkeypatch: pytest.MonkeyPatch,
+    scene: str,
+    resolution_m: float,
+    agent_radius_m: float,
+) -> None:
+    """Decided a few cell rows at a time (bands forced small here, so a wall, the door, the
+    hole and the block all straddle band edges), with only the sub-cells within the agent's
+    radius of a centre: the same free cells as the dense sub-grid and its distance transform."""
+    import svp.navgrid
+
+    scenario: Scenario = request.getfixturevalue(scene)
+    monkeypatch.setattr(svp.navgrid, "SUBCELLS_PER_BAND", 4000)
+    grid = build_navgrid(scenario, resolution_m=resolution_m, agent_radius_m=agent_radius_m)
+    reference = _dense_reference(scenario, resolution_m=resolution_m, agent_radius_m=agent_radius_m)
+    assert grid.free.shape == reference.shape
+    assert 0 < grid.free.sum() < grid.free.size  # something blocked, something free
+    np.testing.assert_array_equal(grid.free, reference)
