@@ -32,3 +32,16 @@ def peers(harness: Harness) -> Iterator[FakePeers]:
         yield p
     finally:
         p.stop()
+
+
+#: xdist groups sent to a worker before anything else: their long set-up (the terminal's grids,
+#: built at the lowest CPU priority) then overlaps the rest of the suite instead of following it.
+FIRST_GROUPS = ("terminal",)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    def first(item: pytest.Item) -> bool:
+        mark = item.get_closest_marker("xdist_group")
+        return mark is not None and bool(mark.args) and mark.args[0] in FIRST_GROUPS
+
+    items.sort(key=lambda item: not first(item))  # stable: otherwise collection order

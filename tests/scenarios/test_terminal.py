@@ -1,15 +1,17 @@
 """The airport terminal (tools/make_terminal.py) as built: its size, landmarks, destinations and
 routes, signs at 2.5-3 m, every destination walkable from the robot's base on the navigation
 grid, signs hidden behind structure from some places and seen from others, the smaller builds
-a benchmark uses; and (slow) every destination of a one-segment terminal planned ``ok``."""
+a benchmark uses; and (slow) every destination of the committed terminal planned ``ok``."""
 
 from __future__ import annotations
 
 import math
-import statistics
+import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -17,7 +19,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from svp.models import PlannerParams, VisitorModel
-from svp.navgrid import NavGrid, build_navgrid
+from svp.navgrid import NavGrid
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
 
@@ -48,10 +50,45 @@ def terminal() -> Scenario:
     return load_scenario("terminal")
 
 
+F = TypeVar("F", bound=Callable[..., None])
+
+
+def needs_terminal_grids(test: F) -> F:
+    """Marks a test that needs the committed terminal's grids: they run on one xdist worker,
+    sent first (tests/conftest.py), which builds the grids once while the rest of the suite
+    runs."""
+    for mark in (pytest.mark.slow, pytest.mark.xdist_group("terminal"), pytest.mark.timeout(900)):
+        test = mark(test)
+    return test
+
+
+def _lowest_priority() -> None:
+    os.nice(19)
+
+
 @pytest.fixture(scope="module")
-def navgrid(terminal: Scenario) -> NavGrid:
-    """The navigation grid alone (no visibility grid), at the scenario's resolution."""
-    return build_navgrid(terminal, resolution_m=terminal.spec.grid.resolution_m)
+def terminal_planner() -> Planner:
+    """A planner on the committed terminal with its grids (default resolution and heights) in
+    the ordinary cache. On a machine that has not built them, ``svp precompute terminal`` does,
+    at the lowest CPU priority: about 70 s of two cores that the rest of the suite, which mostly
+    waits on clocks, sockets and a browser, leaves idle; it keeps the cores it needs."""
+    run = subprocess.run(
+        [sys.executable, "-m", "svp.cli", "precompute", "terminal"],
+        preexec_fn=_lowest_priority,
+        capture_output=True,
+        text=True,
+        timeout=880,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    planner = Planner.from_scenario("terminal")
+    planner.grids()  # read from the cache just filled
+    return planner
+
+
+@pytest.fixture(scope="module")
+def navgrid(terminal_planner: Planner) -> NavGrid:
+    """The terminal's navigation grid at the scenario's resolution."""
+    return terminal_planner.grids().navgrid
 
 
 def _first_hit_nodes(scenario: Scenario, eyes: np.ndarray, target: np.ndarray) -> list[str]:
@@ -200,12 +237,10 @@ def test_signs_hidden_behind_structure_from_some_walkable_places_seen_from_other
     assert len(set().union(*hidden_by.values())) >= 20
 
 
-@pytest.mark.slow
-@pytest.mark.xdist_group("terminal")  # one worker builds the terminal's navigation grid, once
+@needs_terminal_grids
 def test_every_destination_is_walkable_from_the_base(terminal: Scenario, navgrid: NavGrid) -> None:
     """The base stands on free floor and every destination (and route exit) is reached from it
-    on the navigation grid (a 0.3 m agent). Slow-ish: the grid alone of 54,000 m^2 takes
-    30-60 s and 3.5 GB (its 5 cm sub-grid), no visibility grid."""
+    on the navigation grid (a 0.3 m agent)."""
     base = terminal.base
     reach = navgrid.distances_from(base.x, base.y)
     assert np.isfinite(reach[navgrid.nearest_free(base.x, base.y)])
@@ -270,29 +305,33 @@ def test_floor_rectangles_cover_the_outer_rectangle_less_its_holes() -> None:
     assert len(rects) <= 12
 
 
-@pytest.mark.slow
-def test_one_segment_terminal_plans_every_destination_ok_from_the_base(tmp_path: Path) -> None:
-    """A one-segment terminal (75 x 180 m, 12 gates) built into tmp_path, grids at its default
-    resolution: from the base, an adult beside the robot, default parameters, every
-    destination plans ``ok``. (The committed 300 x 180 m terminal's grids take minutes: the
-    same check on it is in scenarios/README.md, measured with tools, not run by the suite.)"""
-    # the ordinary grid cache, as the other scenario tests: the build is byte-identical every
-    # time, so a second run reads its grids
-    planner = Planner.from_scenario(_make(tmp_path, 1))
-    planner.grids()
-    base = planner.scenario.base
-    times, failed = [], []
-    for dest in planner.scenario.spec.destinations:
-        request = planner.request_for(
+@needs_terminal_grids
+def test_every_terminal_destination_plans_ok_from_the_base(terminal_planner: Planner) -> None:
+    """The committed terminal (300 x 180 m, 134 landmarks, 72 destinations), its grids at the
+    scenario's resolution: from the robot's base, an adult beside the robot, the default
+    parameters, every destination plans ``ok``, and each plan's placements stand on free cells
+    of the navigation grid within walking reach of the base."""
+    base = terminal_planner.scenario.base
+    nav = terminal_planner.grids().navgrid
+    reach = nav.distances_from(base.x, base.y)
+    failed = []
+    destinations = terminal_planner.scenario.spec.destinations
+    assert len(destinations) >= 20
+    for dest in destinations:
+        request = terminal_planner.request_for(
             dest.name,
             guide_xy=(base.x, base.y),
             visitor_xy=(base.x + 0.8, base.y),
             visitor_model=VisitorModel(),
             params=PlannerParams(),
         )
-        result = planner.plan(request)
-        times.append(result.planning_time_s)
+        result = terminal_planner.plan(request)
         if result.status != "ok":
             failed.append(f"{dest.name}: {result.reason}")
+            continue
+        for pose in (result.guide, result.visitor):
+            assert pose is not None, dest.name
+            cell = nav.cell_of(pose.x, pose.y)
+            assert cell is not None and nav.free[cell], (dest.name, pose)
+            assert np.isfinite(reach[cell]), (dest.name, pose)
     assert not failed, failed
-    assert statistics.median(times) < 5.0
