@@ -282,7 +282,7 @@ class NavGrid:
 
 
 def _first_hit_z(
-    mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, *, chunk: int = 1 << 20
+    mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, *, chunk: int = 1 << 18
 ) -> np.ndarray:
     """z of each vertical ray's first hit, NaN where it hits nothing (the hit face's plane
     solved at the ray's x, y: cheaper than asking for hit locations)."""
@@ -312,7 +312,7 @@ def _first_hit_z(
     return out
 
 
-def _enclosed(mesh: trimesh.Trimesh, points: np.ndarray, *, chunk: int = 1 << 20) -> np.ndarray:
+def _enclosed(mesh: trimesh.Trimesh, points: np.ndarray, *, chunk: int = 1 << 18) -> np.ndarray:
     """bool [n]: the nearest faces straight above and below each point both face away from
     it, i.e. the point is inside a closed, consistently wound solid. A stray wrongly wound
     face alone cannot trigger it: it takes both."""
@@ -367,7 +367,7 @@ def _disk_offsets(radius_m: float, spacing_m: float) -> tuple[np.ndarray, np.nda
 
 #: Sub-cells decided per band of cell rows: bounds the memory of a build (about 100 bytes
 #: each) whatever the floor's size.
-SUBCELLS_PER_BAND = 1 << 21
+SUBCELLS_PER_BAND = 1 << 19
 
 
 def build_navgrid(
