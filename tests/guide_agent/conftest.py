@@ -9,6 +9,7 @@ route for one another). Every session is closed at teardown.
 from __future__ import annotations
 
 import json
+import shutil
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -91,6 +92,47 @@ def hall(tmp_path_factory: pytest.TempPathFactory) -> Hall:
         root=root,
         scenario=scenario,
         navgrid=load_navgrid(scenario, resolution_m=TEST_RESOLUTION_M),
+    )
+
+
+#: The hall's destinations as people call them: (old name line, new lines). The cafe (seen
+#: from the desk, no guiding) becomes the bookshop, the library the bakery, the exit the lifts.
+RENAMES = [
+    ('name = "cafe"\n', 'name = "bookshop"\ntitle = "Bookshop"\naliases = ["books", "bookstore"]'),
+    ('name = "library"\n', 'name = "bakery"\ntitle = "Bakery"\naliases = ["bread", "pastries"]'),
+    ('name = "exit"\n', 'name = "lifts"\ntitle = "Elevators"\naliases = ["lift"]'),
+]
+
+
+@dataclass(frozen=True)
+class Shops:
+    """The test hall with titled, aliased destinations, its navigation grid and a planner."""
+
+    scenario: Scenario
+    navgrid: NavGrid
+    planner: Any  # svp.planner.Planner
+
+
+@pytest.fixture(scope="session")
+def shops(hall: Hall, tmp_path_factory: pytest.TempPathFactory) -> Shops:
+    """The test hall with named shops (``RENAMES``): the same mesh and landmarks, so the same
+    cached grids."""
+    from guide_agent.sim.config import load_navgrid
+    from svp.planner import Planner
+
+    root = tmp_path_factory.mktemp("shops") / "hall"
+    shutil.copytree(hall.root, root)
+    toml = root / "scenario.toml"
+    text = toml.read_text()
+    for old, new in RENAMES:
+        assert text.count(old) == 1, f"the test hall changed: {old.strip()}"
+        text = text.replace(old, new + "\n")
+    toml.write_text(text.replace("The cafe is", "The bookshop is"))
+    scenario = load_scenario(root)
+    return Shops(
+        scenario=scenario,
+        navgrid=load_navgrid(scenario, resolution_m=TEST_RESOLUTION_M),
+        planner=Planner(scenario, workers=1),
     )
 
 

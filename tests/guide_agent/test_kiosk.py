@@ -12,7 +12,6 @@ own subscriber on ``guide/{r}/**``. Screenshots of both pages go to the test's t
 from __future__ import annotations
 
 import logging
-import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -27,51 +26,22 @@ from guide_agent.kiosk.app import KioskSettings, create_app
 from guide_agent.kiosk.floorplan import FloorMap
 from guide_agent.kiosk.server import KioskServer
 from guide_agent.kiosk.suggest import Places
-from guide_agent.sim.config import WorldConfig, load_navgrid
+from guide_agent.sim.config import WorldConfig
 from guide_msgs.keys import Keys
 from svp.models import PlannerParams
-from svp.navgrid import NavGrid
-from svp.planner import Planner
-from svp.scenario import Scenario, load_scenario
 from tests.guide_agent.browser import BROWSER_PROBLEM, CHROMIUM, REQUIRED, needs_browser
 from tests.guide_agent.conftest import (
     TEST_RESOLUTION_M,
     TEST_TIME_SCALE,
-    Hall,
+    Shops,
     TaskSystem,
     ZenohNet,
 )
-from tests.guide_agent.test_place_words import RENAMES
 
 #: Wall seconds a whole task may take in these tests (most take 2-6 s at time scale 20).
 TASK_S = 40.0
 #: A token long enough for the gate.
 TOKEN = "kiosk-test-token-0123456789"
-
-
-@dataclass(frozen=True)
-class Shops:
-    scenario: Scenario
-    navgrid: NavGrid
-    planner: Planner
-
-
-@pytest.fixture(scope="module")
-def shops(hall: Hall, tmp_path_factory: pytest.TempPathFactory) -> Shops:
-    """The test hall with titled, aliased destinations (tests/guide_agent/test_place_words.py)."""
-    root = tmp_path_factory.mktemp("kiosk-shops") / "hall"
-    shutil.copytree(hall.root, root)
-    toml = root / "scenario.toml"
-    text = toml.read_text()
-    for old, new in RENAMES:
-        text = text.replace(old, new + "\n")
-    toml.write_text(text.replace("The cafe is", "The bookshop is"))
-    scenario = load_scenario(root)
-    return Shops(
-        scenario=scenario,
-        navgrid=load_navgrid(scenario, resolution_m=TEST_RESOLUTION_M),
-        planner=Planner(scenario, workers=1),
-    )
 
 
 @dataclass

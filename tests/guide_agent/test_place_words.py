@@ -7,56 +7,21 @@ this process, each on its own Zenoh session on loopback, at time scale 20, in th
 from __future__ import annotations
 
 import logging
-import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 
 from guide_agent.config import AgentConfig
 from guide_agent.dialogue import ScriptedDialogue
 from guide_agent.places import PlaceMatcher
-from guide_agent.sim.config import WorldConfig, load_navgrid
+from guide_agent.sim.config import WorldConfig
 from svp.models import PlannerParams
-from svp.navgrid import NavGrid
-from svp.planner import Planner
-from svp.scenario import Scenario, load_scenario
-from tests.guide_agent.conftest import TEST_RESOLUTION_M, TEST_TIME_SCALE, Hall, TaskSystem
-
-#: The hall's destinations as people call them: (old name line, new lines). The cafe (seen
-#: from the desk, no guiding) becomes the bookshop, the library the bakery, the exit the lifts.
-RENAMES = [
-    ('name = "cafe"\n', 'name = "bookshop"\ntitle = "Bookshop"\naliases = ["books", "bookstore"]'),
-    ('name = "library"\n', 'name = "bakery"\ntitle = "Bakery"\naliases = ["bread", "pastries"]'),
-    ('name = "exit"\n', 'name = "lifts"\ntitle = "Elevators"\naliases = ["lift"]'),
-]
-
-
-@dataclass(frozen=True)
-class Shops:
-    scenario: Scenario
-    navgrid: NavGrid
-    planner: Planner
-
-
-@pytest.fixture(scope="module")
-def shops(hall: Hall, tmp_path_factory: pytest.TempPathFactory) -> Shops:
-    """The test hall with named shops: same mesh and landmarks, so the same cached grids."""
-    root = tmp_path_factory.mktemp("shops") / "hall"
-    shutil.copytree(hall.root, root)
-    toml = root / "scenario.toml"
-    text = toml.read_text()
-    for old, new in RENAMES:
-        assert text.count(old) == 1, f"the test hall changed: {old.strip()}"
-        text = text.replace(old, new + "\n")
-    Path(toml).write_text(text.replace("The cafe is", "The bookshop is"))
-    scenario = load_scenario(root)
-    return Shops(
-        scenario=scenario,
-        navgrid=load_navgrid(scenario, resolution_m=TEST_RESOLUTION_M),
-        planner=Planner(scenario, workers=1),
-    )
+from tests.guide_agent.conftest import (
+    TEST_RESOLUTION_M,
+    TEST_TIME_SCALE,
+    Shops,
+    TaskSystem,
+)
 
 
 @pytest.fixture
