@@ -103,7 +103,8 @@ def test_human_states_are_kept_per_visitor_and_answers_in_order(
     sender.put(keys.human("adult"), HumanState(visitor_id="adult", x=5, y=2).to_bytes())
     for act in ("yes", "seen"):
         sender.put(
-            keys.dialogue_answer, VisitorAnswer(request_id="r1", act=act).to_bytes()  # type: ignore[arg-type]
+            keys.dialogue_answer,
+            VisitorAnswer(request_id="r1", act=act).to_bytes(),  # type: ignore[arg-type]
         )
     assert _until(bus, lambda: len(bus.heard().humans) == 2 and len(bus.heard().answers) == 2)
     heard = bus.heard()
