@@ -159,7 +159,7 @@ class Recorder:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
         try:
             data = json.loads(sample.payload.to_bytes())
-        except ValueError:
+        except (ValueError, RecursionError):  # junk, or nested deeper than json's stack
             data = sample.payload.to_bytes()
         with self._cond:
             self.records.append(Record(time.monotonic(), key, data))

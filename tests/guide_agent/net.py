@@ -52,7 +52,7 @@ class Recorder:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
         try:
             data = json.loads(sample.payload.to_bytes())
-        except ValueError:
+        except (ValueError, RecursionError):  # junk, or nested deeper than json's stack
             data = None
         with self._lock:
             self.records.append((key, data))

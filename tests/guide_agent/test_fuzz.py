@@ -546,6 +546,11 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
     assert all("\n" not in r.getMessage() and "\r" not in r.getMessage() for r in records)
     assert all(len(r.getMessage()) < 800 for r in records)
     assert s.agent._thread is not None and s.agent._thread.is_alive()
+    # every payload reached the recorder too: the hub's queues to every peer are empty again,
+    # so what follows is not served behind the burst (at time scale 20, half a wall second
+    # behind it is navigation silent for 10 s)
+    suffix = key[len(s.keys.prefix) + 1 :]
+    assert settle(lambda: len(s.recorder.on(suffix)) >= len(cases))
 
     if key_name == "dialogue_request":  # valid requests were answered, once each
         # (a request_id sent twice is one request: guide_agent/ledger.py)
