@@ -28,7 +28,7 @@ from functools import cached_property
 import numpy as np
 import trimesh
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from svp.errors import RequestError
 from svp.scenario import Scenario
@@ -163,13 +163,32 @@ class NavGrid:
         )
         return g.tocsr()
 
-    def distances_from(self, x: float, y: float) -> np.ndarray:
+    def distances_from(self, x: float, y: float, *, limit_m: float = math.inf) -> np.ndarray:
         """float64 [ny, nx]: shortest path length (m) from the free cell nearest (x, y); inf
-        where unreachable (blocked cells included)."""
+        where unreachable (blocked cells included) and, with ``limit_m``, where farther than
+        that: the search then stops there, and costs what the cells within it cost."""
         iy, ix = self.nearest_free(x, y)
         src = iy * self.shape[1] + ix
-        d = dijkstra(self._graph, directed=True, indices=src)
+        d = dijkstra(self._graph, directed=True, indices=src, limit=limit_m)
         return np.asarray(d, dtype=np.float64).reshape(self.shape)
+
+    @cached_property
+    def _parts(self) -> np.ndarray:
+        """int32 [ny * nx]: which connected part of the free floor each cell is in (a blocked
+        cell is a part of its own)."""
+        _, labels = connected_components(self._graph, directed=False)
+        return np.asarray(labels)
+
+    def distances_within(self, x: float, y: float, *, limit_m: float) -> np.ndarray:
+        """:meth:`distances_from` searched only to ``limit_m``, and ``limit_m`` (a lower bound)
+        where a cell is reachable but farther: "reachable" (finite) stays exact, values up to
+        the limit are exact, and the search costs what the cells within the limit cost."""
+        d = self.distances_from(x, y, limit_m=limit_m)
+        iy, ix = self.nearest_free(x, y)
+        flat = d.reshape(-1)
+        far = np.isinf(flat) & (self._parts == self._parts[iy * self.shape[1] + ix])
+        flat[far] = limit_m
+        return d
 
     def path(self, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> np.ndarray:
         """[k, 2] cell-centre waypoints of a shortest path, first = start snapped, last = goal

@@ -229,17 +229,28 @@ class Planner:
         g0 = snap(nav, request.guide, "guide")
         v0 = snap(nav, request.visitor, "visitor")
         g0_xy, v0_xy = nav.center_of(*g0), nav.center_of(*v0)
-        d_guide = nav.distances_from(*g0_xy)
+        # The guide's path lengths are read only on cells within D_max of the base (the range
+        # constraint), so both searches stop a cell past what that can need: on a large site a
+        # plan then costs what the floor around the robot costs, not the whole floor.
+        reach_m = request.guide_model.max_range_m + float(nav.resolution_m)
         if request.base is None:
+            d_guide = nav.distances_from(*g0_xy, limit_m=reach_m)
             d_base = d_guide
         else:
             b0 = snap(nav, request.base, "base")
-            d_base = nav.distances_from(*nav.center_of(*b0))
-            if not math.isfinite(float(d_base[g0])):
-                raise RequestError(
-                    f"base ({request.base.x:.2f}, {request.base.y:.2f}) cannot be reached from "
-                    f"the guide's position ({request.guide.x:.2f}, {request.guide.y:.2f})"
-                )
+            d_base = nav.distances_from(*nav.center_of(*b0), limit_m=reach_m)
+            back_m = float(d_base[g0])
+            if math.isfinite(back_m):
+                # a cell within D_max of the base is within back_m + D_max of the guide
+                d_guide = nav.distances_from(*g0_xy, limit_m=back_m + reach_m)
+            else:  # the guide is out of range of its base: how far, if at all?
+                d_guide = nav.distances_from(*g0_xy)
+                if not math.isfinite(float(d_guide[b0])):
+                    raise RequestError(
+                        f"base ({request.base.x:.2f}, {request.base.y:.2f}) cannot be reached "
+                        f"from the guide's position ({request.guide.x:.2f}, "
+                        f"{request.guide.y:.2f})"
+                    )
 
         dest_points: list[tuple[float, float]] = []
         entry_dest: list[int] = []
@@ -248,7 +259,11 @@ class Planner:
             if p not in dest_points:
                 dest_points.append(p)
             entry_dest.append(dest_points.index(p))
-        d_visitor = nav.distances_from(*v0_xy)
+        # No placement the visitor walks longer than T_max to can be taken (T_Guide alone would
+        # exceed it), so the visitor's search stops just past that walk: farther cells keep the
+        # bound (over T_max, and reachable, as before) instead of their exact length.
+        walk_m = request.visitor_model.speed_mps * request.params.t_max_s * (1.0 + 1e-9)
+        d_visitor = nav.distances_within(*v0_xy, limit_m=walk_m + float(nav.resolution_m))
         d_dest = [self._distances_to(nav, exit_point(nav, x, y, d_visitor)) for x, y in dest_points]
 
         res = float(nav.resolution_m)

@@ -250,3 +250,31 @@ def test_banded_build_equals_the_dense_sub_grid_across_band_edges(
     assert grid.free.shape == reference.shape
     assert 0 < grid.free.sum() < grid.free.size  # something blocked, something free
     np.testing.assert_array_equal(grid.free, reference)
+
+
+def _two_rooms() -> NavGrid:
+    """A 20 x 30 floor of 0.5 m cells split by a wall with a door at one end, and a closed
+    room (an island) in one corner: far cells, a detour and an unreachable part."""
+    free = np.ones((20, 30), dtype=bool)
+    free[:17, 15] = False  # the wall, the door in rows 17-19
+    free[0:5, 0:5] = False
+    free[1:4, 1:4] = True  # the island inside its walls
+    return NavGrid(origin_xy=(0.0, 0.0), resolution_m=0.5, free=free, floor_z=0.0)
+
+
+@pytest.mark.parametrize("limit_m", [0.0, 2.0, 6.5, 12.0, 100.0])
+def test_a_search_to_a_limit_is_the_full_search_cut_there(limit_m: float) -> None:
+    grid = _two_rooms()
+    full = grid.distances_from(12.0, 2.0)
+    cut = grid.distances_from(12.0, 2.0, limit_m=limit_m)
+    near = full <= limit_m
+    np.testing.assert_array_equal(cut[near], full[near])  # exact within the limit
+    assert np.all(np.isinf(cut[~near]))  # nothing beyond it
+    # a limit that keeps "reachable": the bound where the full search is finite but farther
+    within = grid.distances_within(12.0, 2.0, limit_m=limit_m)
+    np.testing.assert_array_equal(np.isfinite(within), np.isfinite(full))
+    np.testing.assert_array_equal(within[near], full[near])
+    far = np.isfinite(full) & ~near
+    assert np.all(within[far] == limit_m)
+    if limit_m == 6.5:  # the far side of the wall is reached through the door only
+        assert far.any() and np.isinf(full[2, 2])  # the island stays unreachable

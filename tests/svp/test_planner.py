@@ -487,3 +487,56 @@ def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_
     # off the map: where the visitor leaves it, the reachable free cell nearest the destination
     assert _exit_point(nav, 30.0, 2.0, d_visitor) == pytest.approx((4.0, 2.0))
     assert _exit_point(nav, 3.0, 3.0, d_visitor) == (3.0, 3.0)
+
+
+def test_bounded_searches_give_the_plans_of_full_ones(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The planner searches path lengths only as far as D_max and T_max can need. Forty
+    requests on the mall (guides anywhere, some far from the base; short and long ranges,
+    T_max from 12 s; slow and quick visitors) get the same results, reasons included, as
+    with every search run over the whole floor."""
+    import random
+
+    from svp.navgrid import NavGrid
+
+    planner = Planner.from_scenario("mall")
+    nav = planner.grids().navgrid
+    free = np.argwhere(nav.free)
+    base = planner.scenario.base
+    names = [d.name for d in planner.scenario.spec.destinations]
+    rng = random.Random(5)
+    requests = []
+    for i in range(40):
+        iy, ix = free[rng.randrange(len(free))]
+        gx, gy = nav.center_of(int(iy), int(ix))
+        requests.append(
+            planner.request_for(
+                rng.choice(names),
+                guide_xy=(gx, gy),
+                visitor_xy=(gx + rng.uniform(-2.0, 2.0), gy + rng.uniform(-2.0, 2.0)),
+                visitor_model=VisitorModel(speed_mps=rng.choice([0.5, 0.8, 1.4])),
+                guide_model=GuideModel(max_range_m=rng.choice([1.8, 3.5, 8.0])),
+                params=PlannerParams(t_max_s=rng.choice([12.0, 30.0, 60.0])),
+                base_xy=(base.x, base.y) if i % 2 else None,
+            )
+        )
+
+    def answers() -> list[str]:
+        out = []
+        for request in requests:
+            try:
+                result = planner.plan(request).model_dump(exclude={"planning_time_s"})
+                out.append(repr(result))
+            except RequestError as exc:
+                out.append(f"RequestError: {exc}")
+        return out
+
+    bounded = answers()
+    full_search = NavGrid.distances_from
+    monkeypatch.setattr(
+        NavGrid,
+        "distances_from",
+        lambda self, x, y, *, limit_m=math.inf: full_search(self, x, y),
+    )
+    assert answers() == bounded
+    assert sum("'status': 'ok'" in a for a in bounded) >= 10
+    assert sum("'status': 'ok'" not in a for a in bounded) >= 5
