@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+import math
 import re
 import time
 from collections import Counter
@@ -398,11 +399,29 @@ def out_of_range(spec: Spec) -> st.SearchStrategy[Any] | None:
 NON_FINITE = st.sampled_from(["NaN", "Infinity", "-Infinity", "1e400", "-1e400"]).map(raw)
 
 
+#: What each case is: every corruption, and a valid message twice as often.
+KINDS: tuple[str | None, ...] = (*FIELD_CORRUPTIONS, *BYTE_CORRUPTIONS, None, None)
+
+
+def burst(spec: Spec, send: Callable[[Case], None]) -> None:
+    """At least ``EXAMPLES`` cases of ``spec``, each kind of ``KINDS`` in turn getting its
+    share, so how often each is sent does not hang on the draws' luck (drawn one among 15,
+    a kind came 6 times in 1,000 once)."""
+    share = math.ceil(EXAMPLES / len(KINDS))
+    for kind in KINDS:
+
+        @settings(FUZZ_SETTINGS, max_examples=share)
+        @given(c=case(spec, kind))
+        def send_one(c: Case) -> None:
+            send(c)
+
+        send_one()
+
+
 @st.composite
-def case(draw: st.DrawFn, spec: Spec) -> Case:
-    """A valid message of ``spec``; then, mostly, one named corruption of it."""
+def case(draw: st.DrawFn, spec: Spec, corruption: str | None) -> Case:
+    """A valid message of ``spec``, then the named corruption of it (None: none)."""
     message = draw(valid_message(spec))
-    corruption = draw(st.sampled_from((*FIELD_CORRUPTIONS, *BYTE_CORRUPTIONS, None, None)))
     if corruption is None:  # sent as it is, compact or indented
         return Case(to_json(message, indent=draw(st.sampled_from([None, 2]))), None, message)
     targets: list[tuple[Path, Any]] = []  # (where, what to put there)
@@ -430,8 +449,8 @@ def case(draw: st.DrawFn, spec: Spec) -> Case:
     if targets:
         where, what = draw(st.sampled_from(targets))
         return Case(to_json(put(message, where, what)), corruption, message)
-    # nothing of that kind in this message: corrupt its bytes instead
-    corruption = draw(st.sampled_from(BYTE_CORRUPTIONS))
+    if corruption not in BYTE_CORRUPTIONS:  # nothing of that kind here: corrupt its bytes
+        corruption = draw(st.sampled_from(BYTE_CORRUPTIONS))
     return Case(corrupt_bytes(draw, corruption, message), corruption, message)
 
 
@@ -508,10 +527,11 @@ def settle(predicate: Callable[[], bool], guard_s: float = 20.0) -> bool:
 def assert_every_kind_was_made(cases: list[Case]) -> Counter[str | None]:
     """Valid messages and every corruption of bytes were sent, and many of fields."""
     made = Counter(c.corruption for c in cases)
-    # valid ones are drawn about 3 % of the time (29 to 40 of 1,000 seen): 10 is a floor that
-    # proves they were sent without making the draw's luck a failure
-    assert made[None] >= 10, made
-    assert all(made[k] >= 10 for k in BYTE_CORRUPTIONS), made
+    # each kind its share (burst): a field corruption the message has no place for becomes
+    # one of bytes, so those only grow
+    rounds = len(cases) // len(KINDS)
+    assert made[None] >= 2 * rounds, made
+    assert all(made[k] >= rounds for k in BYTE_CORRUPTIONS), made
     assert sum(made[k] for k in FIELD_CORRUPTIONS) >= 200, made
     return made
 
@@ -529,13 +549,11 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
     pub = junk.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     cases: list[Case] = []
 
-    @FUZZ_SETTINGS
-    @given(c=case(spec))
     def publish(c: Case) -> None:
         cases.append(c)
         pub.put(c.payload)
 
-    publish()
+    burst(spec, publish)
     assert len(cases) >= EXAMPLES
     assert_every_kind_was_made(cases)
     n_bad = sum(not c.valid for c in cases)
@@ -578,12 +596,10 @@ def test_fuzzed_plan_queries_get_one_single_line_reply_error_each(
     assert s._wait(lambda: agent_alive(client, s.keys))
     sent: list[tuple[Case, Any]] = []
 
-    @FUZZ_SETTINGS
-    @given(c=case(PLAN_REQUEST))
     def query(c: Case) -> None:
         sent.append((c, client.get(s.keys.svp_plan, payload=c.payload, timeout=30.0)))
 
-    query()
+    burst(PLAN_REQUEST, query)
     assert len(sent) >= EXAMPLES
     assert_every_kind_was_made([c for c, _ in sent])
     n_bad = 0
