@@ -19,6 +19,9 @@ When a file opens and closes:
 - A request that never enters service (rejected at once: unknown destination, busy) gets a
   small file of its own (request, apology, result, building) when no task's file is open;
   while one is, it is in that file and gets none, so a burst of rejections cannot flood DIR.
+  The agent can answer such a request before the recorder's subscriber hears the request
+  itself (two callbacks of one sample, on two threads): its small file then waits up to
+  ``LATE_REQUEST_WAIT_S`` for it, and stamps it just before the answer it caused.
 
 Memory is bounded: the queue (samples and bytes; beyond, samples are dropped and counted in
 the file's metadata), what is kept of waiting requests, the channels and the ids remembered.
@@ -88,6 +91,8 @@ MAX_LISTED_FILES = 1000
 MAX_STAMP_S = 4_000_000_000.0
 #: wall seconds :meth:`Recorder.stop` waits for the writer to finish the queue
 STOP_TIMEOUT_S = 10.0
+#: wall seconds a rejection heard before its own request waits for it (module docstring)
+LATE_REQUEST_WAIT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -226,6 +231,8 @@ class Recorder:
         self._kept = _Kept()
         self._finished = _RecentIds(MAX_REMEMBERED_IDS)
         self._had_file = _RecentIds(MAX_REMEMBERED_IDS)
+        #: rejections heard before their request: request id -> (result, monotonic deadline)
+        self._awaiting: OrderedDict[str, tuple[TaskResult, float]] = OrderedDict()
         self._warned_channels = False
         self._quiet = False  # an error outside any file was logged: the next ones are not
 
@@ -293,6 +300,7 @@ class Recorder:
 
     def _run(self) -> None:
         while True:
+            self._small_files_due(time.monotonic())
             try:
                 sample = self._queue.get(timeout=0.1)
             except queue.Empty:
@@ -305,6 +313,7 @@ class Recorder:
                 self._handle(sample)
             except Exception as exc:
                 self._drop_file(exc)
+        self._small_files_due(float("inf"))
         try:
             self._close(outcome=None, note="the recorder stopped before the task's result")
         except Exception as exc:
@@ -345,19 +354,75 @@ class Recorder:
         self._kept.state(item)
         if isinstance(message, TaskResult):
             self._on_result(message, at_ns=sample.log_time_ns)
+        elif isinstance(message, GuidanceRequest) and message.request_id in self._awaiting:
+            result, _ = self._awaiting.pop(message.request_id)
+            self._small_file(result)
 
     def _on_result(self, result: TaskResult, *, at_ns: int) -> None:
         rid = result.request_id
+        if self._file is None and rid not in self._had_file and rid not in self._finished:
+            # never in service (rejected at once) while no task was recorded: a small file,
+            # once its request is heard too
+            early = self._kept.requests.get(rid, [])
+            if not any(isinstance(i.message, GuidanceRequest) for i in early):
+                self._awaiting[rid] = (result, time.monotonic() + LATE_REQUEST_WAIT_S)
+                while len(self._awaiting) > MAX_WAITING_REQUESTS:
+                    self._small_file(self._awaiting.popitem(last=False)[1][0])
+                return
+            self._small_file(result)
+            return
         try:
             if self._file is not None and self._file.request_id == rid:
-                self._close(outcome=result.outcome, note=result.reason or "")
-            elif self._file is None and rid not in self._had_file and rid not in self._finished:
-                # never in service (rejected at once) while no task was recorded: a small file
-                self._open(rid, opened_ns=at_ns)
                 self._close(outcome=result.outcome, note=result.reason or "")
         finally:
             self._finished.add(rid)
             self._kept.requests.pop(rid, None)
+
+    def _small_file(self, result: TaskResult) -> None:
+        """The small file of a request rejected at once: its request first (stamped no later
+        than the answers it caused), then what was said of it; none while a task's file is
+        open (the rejection went into that one)."""
+        rid = result.request_id
+        try:
+            early = self._kept.requests.get(rid, [])
+            answered_ns = min(
+                (i.sample.log_time_ns for i in early if not isinstance(i.message, GuidanceRequest)),
+                default=None,
+            )
+            if answered_ns is not None:
+                self._kept.requests[rid] = [
+                    _Decoded(
+                        sample=Sample(
+                            key=i.sample.key,
+                            payload=i.sample.payload,
+                            log_time_ns=min(i.sample.log_time_ns, answered_ns - 1),
+                        ),
+                        suffix=i.suffix,
+                        model=i.model,
+                        message=i.message,
+                    )
+                    if isinstance(i.message, GuidanceRequest)
+                    else i
+                    for i in early
+                ]
+            if self._file is None and rid not in self._had_file:
+                self._open(rid, opened_ns=answered_ns or time.time_ns())
+                self._close(outcome=result.outcome, note=result.reason or "")
+        finally:
+            self._finished.add(rid)
+            self._kept.requests.pop(rid, None)
+
+    def _small_files_due(self, now: float) -> None:
+        """The small files whose request did not come in time: written without it."""
+        while self._awaiting:
+            rid, (result, deadline) = next(iter(self._awaiting.items()))
+            if deadline > now:
+                return
+            del self._awaiting[rid]
+            try:
+                self._small_file(result)
+            except Exception as exc:
+                self._drop_file(exc)
 
     # --- files ------------------------------------------------------------------------------
 

@@ -22,6 +22,7 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from guide_agent.config import AgentConfig
 from guide_agent.recording.recorder import (
+    LATE_REQUEST_WAIT_S,
     MAX_KEPT_PER_REQUEST,
     MAX_WAITING_REQUESTS,
     Recorder,
@@ -409,6 +410,45 @@ def test_memory_is_bounded_while_requests_wait(hall: Hall, tmp_path: Path) -> No
         )
     assert len(kept["chatty"]) == MAX_KEPT_PER_REQUEST
     assert list(tmp_path.iterdir()) == [], "no file without a task in service"
+
+
+@pytest.mark.parametrize("request_heard", ["first", "after its answer", "never"])
+def test_a_rejection_heard_before_its_request_still_opens_its_file_with_it(
+    hall: Hall, tmp_path: Path, request_heard: str
+) -> None:
+    """The agent can answer a request before the recorder's own subscriber hears it (two
+    callbacks of one sample, on two threads). Fed in each order: the small file starts with
+    the request, stamped before the apology it caused, whatever order they came in; a request
+    never heard leaves a small file without it, once LATE_REQUEST_WAIT_S has passed."""
+    recorder = Recorder(
+        session=None,  # type: ignore[arg-type]  # never started: fed directly
+        keys=Keys("late"),
+        scenario=hall.scenario,
+        directory=tmp_path,
+    )
+    request = GuidanceRequest(request_id="moon-1", visitor_id="v", destination="moon")
+    sorry = Utterance(request_id="moon-1", act="apologize", text="I do not know the moon.")
+    result = TaskResult(request_id="moon-1", outcome="rejected", reason="nowhere called moon")
+    heard = [("dialogue/say", sorry), ("task/result", result)]
+    if request_heard == "first":
+        heard.insert(0, ("dialogue/request", request))
+    elif request_heard == "after its answer":
+        heard.append(("dialogue/request", request))
+    for t_ns, (suffix, message) in enumerate(heard, start=1_000):
+        recorder._handle(
+            Sample(key=f"guide/late/{suffix}", payload=message.to_bytes(), log_time_ns=t_ns)
+        )
+    if request_heard == "never":
+        assert list(tmp_path.iterdir()) == [], "it waits for the request a while"
+        recorder._small_files_due(time.monotonic() + LATE_REQUEST_WAIT_S + 0.1)
+    [path] = list(tmp_path.iterdir())
+    told = [m.topic.split("/", 2)[2] for m in read_mcap(path).messages]
+    said = [t for t in told if t.startswith(("dialogue/", "task/"))]
+    if request_heard == "never":
+        assert said == ["dialogue/say", "task/result"]
+    else:
+        assert said == ["dialogue/request", "dialogue/say", "task/result"]
+    assert read_mcap(path).metadata["task"]["outcome"] == "rejected"
 
 
 # --- the commands -----------------------------------------------------------------------------
