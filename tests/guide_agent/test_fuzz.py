@@ -524,6 +524,34 @@ def settle(predicate: Callable[[], bool], guard_s: float = 20.0) -> bool:
     return predicate()
 
 
+def as_recorded(payload: Any) -> str:
+    """A payload as the test's recorder keeps it (its JSON, or None), comparable and hashable."""
+    if isinstance(payload, bytes):
+        try:
+            payload = json.loads(payload)
+        except (ValueError, RecursionError):
+            payload = None
+    try:
+        return json.dumps(payload, sort_keys=True)
+    except (ValueError, RecursionError):
+        return "deep"
+
+
+def until_quiet(count: Callable[[], int], *, still_s: float = 0.5, guard_s: float = 20.0) -> bool:
+    """Wait until ``count`` has not changed for ``still_s``; False if it still changes after
+    ``guard_s``."""
+    give_up = time.monotonic() + guard_s
+    last, since = count(), time.monotonic()
+    while time.monotonic() < give_up:
+        time.sleep(0.05)
+        now = count()
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= still_s:
+            return True
+    return False
+
+
 def assert_every_kind_was_made(cases: list[Case]) -> Counter[str | None]:
     """Valid messages and every corruption of bytes were sent, and many of fields."""
     made = Counter(c.corruption for c in cases)
@@ -564,11 +592,13 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
     assert all("\n" not in r.getMessage() and "\r" not in r.getMessage() for r in records)
     assert all(len(r.getMessage()) < 800 for r in records)
     assert s.agent._thread is not None and s.agent._thread.is_alive()
-    # every payload reached the recorder too: the hub's queues to every peer are empty again,
-    # so what follows is not served behind the burst (at time scale 20, half a wall second
-    # behind it is navigation silent for 10 s)
+    # the burst is over for the other peers too (the test's recorder has stopped hearing it),
+    # so what follows is not served behind it: at time scale 20, half a wall second behind it
+    # is navigation silent for 10 s. (Not "has every payload": a peer may lose a few of a
+    # burst while its direct link to the sender comes up, which is Zenoh's business.)
     suffix = key[len(s.keys.prefix) + 1 :]
-    assert settle(lambda: len(s.recorder.on(suffix)) >= len(cases))
+    sent = {as_recorded(c.payload) for c in cases}  # not what the sim says on the same key
+    assert until_quiet(lambda: sum(as_recorded(d) in sent for d in s.recorder.on(suffix)))
 
     if key_name == "dialogue_request":  # valid requests were answered, once each
         # (a request_id sent twice is one request: guide_agent/ledger.py)
