@@ -353,12 +353,12 @@ class Recorder:
             self._kept.keep(request_id, item)
         self._kept.state(item)
         if isinstance(message, TaskResult):
-            self._on_result(message, at_ns=sample.log_time_ns)
+            self._on_result(message)
         elif isinstance(message, GuidanceRequest) and message.request_id in self._awaiting:
             result, _ = self._awaiting.pop(message.request_id)
             self._small_file(result)
 
-    def _on_result(self, result: TaskResult, *, at_ns: int) -> None:
+    def _on_result(self, result: TaskResult) -> None:
         rid = result.request_id
         if self._file is None and rid not in self._had_file and rid not in self._finished:
             # never in service (rejected at once) while no task was recorded: a small file,
