@@ -10,8 +10,9 @@ that thin walls and narrow doors come out right whatever the cell size:
   (meshes need not be watertight: a wall is its faces, not its volume);
 * downward rays from head height catch anything whose top lies in the band (tables, boxes);
 * obstacles and missing floor are grown by the agent's radius: a cell is free when no bad
-  sub-cell lies within it of the cell's centre (what an exact distance transform would say),
-  and only those sub-cells are decided, a band of rows at a time, so memory stays bounded.
+  sub-cell lies within ``agent_radius_m`` of the cell's centre (what an exact distance
+  transform would say). Only those sub-cells are decided, a band of rows at a time, so the
+  memory of a build does not grow with the floor.
 
 Shortest path lengths use Dijkstra on the 8-connected free cells with true diagonal lengths and
 no corner cutting past a blocked cell; the sparse graph is built once per grid.
@@ -384,8 +385,8 @@ def _disk_offsets(radius_m: float, spacing_m: float) -> tuple[np.ndarray, np.nda
     return di[inside].astype(np.int64), dj[inside].astype(np.int64)
 
 
-#: Sub-cells decided per band of cell rows: bounds the memory of a build (about 100 bytes
-#: each) whatever the floor's size.
+#: Sub-cells decided per band of cell rows: bounds the memory of a build whatever the floor's
+#: size (280 MB peak for the terminal's, the process included).
 SUBCELLS_PER_BAND = 1 << 19
 
 
