@@ -479,20 +479,24 @@ class Demo:
                 self.say(f"recording of [{rid}]: {path} (guide-agent replay {path})")
 
     def _write_pictures(self, scenario: Scenario, plans: list[TaskPlan]) -> None:
-        """Pictures of every plan the agent made (top-down plan, both agents' views)."""
+        """Pictures of every plan the agent made (top-down plan, both agents' views).
+
+        Drawn in a child process: the agent in this one goes on serving the kiosk, and must
+        not host OpenGL nor die of it.
+        """
         if self.args.no_pictures or not plans:
             return
-        from svp.pictures.write import write_plan_pictures
+        from svp.pictures.write import write_plans_pictures_apart
 
-        root = self.pictures_root
-        for i, plan in enumerate(plans, start=1):
-            out_dir = Path(root) / f"plan-{i}"
-            try:
-                paths = write_plan_pictures(scenario, plan.request, plan.result, out_dir)
-            except Exception as exc:  # pictures are a nicety: report, never fail the demo
-                self.say(f"pictures of plan {i} not written: {str(exc).splitlines()[0]}")
+        root = Path(self.pictures_root)
+        jobs = [(p.request, p.result, root / f"plan-{i}") for i, p in enumerate(plans, start=1)]
+        for i, (plan, drawn) in enumerate(
+            zip(plans, write_plans_pictures_apart(scenario, jobs), strict=True), start=1
+        ):
+            if isinstance(drawn, str):  # pictures are a nicety: report, never fail the demo
+                self.say(f"pictures of plan {i} not written: {drawn}")
                 continue
-            self.say(f"pictures of plan {i} [{plan.request_id}]: {', '.join(map(str, paths))}")
+            self.say(f"pictures of plan {i} [{plan.request_id}]: {', '.join(map(str, drawn))}")
 
     def _serve_kiosk(self, timeline: Timeline, stopped: threading.Event) -> None:
         """After the scripted visitor the kiosk stays open for people, until Ctrl-C."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 import threading
 from functools import lru_cache
 from types import ModuleType
@@ -99,14 +101,41 @@ def require_egl() -> None:
         _release_context(_offscreen())
 
 
+#: What the EGL probe runs in its own interpreter: exit 0, or the one-line reason and exit 3.
+_PROBE = (
+    "import sys\n"
+    "from svp.offscreen import RenderUnavailableError, require_egl\n"
+    "try:\n"
+    "    require_egl()\n"
+    "except RenderUnavailableError as exc:\n"
+    "    print(exc)\n"
+    "    sys.exit(3)\n"
+)
+PROBE_TIMEOUT_S = 60.0
+
+
 @lru_cache(maxsize=1)
 def egl_status() -> str | None:
-    """None when an offscreen context works here, else the reason it does not (for test skips)."""
+    """None when an offscreen context works on this machine, else the reason it does not.
+
+    Asked in a child interpreter, so that asking (test collection, a benchmark's check) leaves
+    no GL context, nor Mesa's threads, in this process: only code that renders should host them.
+    """
     try:
-        require_egl()
-    except RenderUnavailableError as exc:
-        return str(exc)
-    return None
+        probe = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            capture_output=True,
+            text=True,
+            timeout=PROBE_TIMEOUT_S,
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"{EGL_HINT} (the EGL probe did not finish: {exc})"
+    if probe.returncode == 0:
+        return None
+    said = (probe.stdout.strip() or probe.stderr.strip()).splitlines()
+    reason = said[-1] if said else f"exit status {probe.returncode}"
+    return reason if probe.returncode == 3 else f"{EGL_HINT} (the EGL probe failed: {reason})"
 
 
 def camera_pose(eye: np.ndarray, forward: np.ndarray, up: np.ndarray) -> np.ndarray:

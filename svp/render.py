@@ -29,6 +29,7 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,9 +37,18 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
+from svp.errors import SvpError
 from svp.models import VISIBILITY_UNIT_SR
 from svp.navgrid import NavGrid
-from svp.offscreen import camera_pose, focal_px, import_pyrender, render_scene, require_egl, zfar_m
+from svp.offscreen import (
+    RenderUnavailableError,
+    camera_pose,
+    egl_status,
+    focal_px,
+    import_pyrender,
+    render_scene,
+    zfar_m,
+)
 from svp.scenario import FaceLandmarks, Scenario
 from svp.visibility import BACKENDS, VisibilityGrid
 
@@ -58,8 +68,13 @@ REFINE_ABOVE_SR = 0.05 * VISIBILITY_UNIT_SR
 SOLO_FACE_BUDGET = 4_000_000
 #: Largest magnification of such a tile (a 256 px face then has 4096 px across).
 MAX_ZOOM = 16
-#: Below this many viewpoints, worker processes cost more to start than they save.
+#: Below this many viewpoints, more worker processes cost more to start than they save.
 MIN_VIEWPOINTS_PER_WORKER = 400
+
+
+class RenderWorkerDiedError(SvpError, RuntimeError):
+    """A render worker process died (a crash in the GL driver): this grid build failed."""
+
 
 #: Unit vectors of the six cube-map faces (forward) and an up vector for each.
 CUBE_FACES: tuple[tuple[tuple[float, float, float], tuple[float, float, float]], ...] = (
@@ -496,15 +511,19 @@ def solid_angles_many(
 ) -> np.ndarray:
     """Solid angles float64[N, L] from N eyes (``measure``: bool[N, L] to compute).
 
-    Chunks of eyes go to ``workers`` processes (each with its own GL context) when there are
-    enough of them to pay for the processes' start.
+    Chunks of eyes go to ``workers`` spawned processes, each with its own GL context (fewer
+    when there are too few eyes to pay for their start). The calling process never holds one:
+    the planner and the guide agent that asks for this grid never host OpenGL, Mesa's threads
+    or their memory, and a renderer that dies fails this build with one line, not its caller.
     """
     n = len(eyes)
     out = np.zeros((n, arrays.n_landmarks))
     todo = np.flatnonzero(measure.any(axis=1))
     if len(todo) == 0:
         return out
-    require_egl()  # here, in one line, rather than from inside a worker process
+    problem = egl_status()  # here, in one line, rather than from inside a worker process
+    if problem is not None:
+        raise RenderUnavailableError(problem)
     workers = max(1, min(workers, len(todo) // MIN_VIEWPOINTS_PER_WORKER))
     chunk = 64
     chunks = [todo[s : s + chunk] for s in range(0, len(todo), chunk)]
@@ -516,16 +535,9 @@ def solid_angles_many(
         unit_scale=True,
         desc="visibility (render)",
     )
+    # spawn: a forked child would inherit the parent's threads and locks in any state
+    ctx = multiprocessing.get_context("spawn")
     try:
-        if workers == 1:
-            renderer = CubeMapRenderer(arrays=arrays, face_px=face_px)
-            for idx in chunks:
-                for i in idx:
-                    out[i] = renderer.solid_angles_sr(eyes[i], measure=measure[i])
-                bar.update(len(idx))
-            return out
-        # spawn: a forked child must not inherit the parent's GL context
-        ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
             max_workers=workers,
             mp_context=ctx,
@@ -536,6 +548,11 @@ def solid_angles_many(
             for idx, res in zip(chunks, pool.map(_worker_chunk, jobs), strict=True):
                 out[idx] = res
                 bar.update(len(idx))
+    except BrokenProcessPool as exc:
+        raise RenderWorkerDiedError(
+            f"a render worker process died while rendering visibility ({exc}); "
+            "nothing was cached, the next build starts again"
+        ) from exc
     finally:
         bar.close()
     return out

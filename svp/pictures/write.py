@@ -4,6 +4,10 @@ and ``svp render --request``. A machine without EGL still gets ``plan.png``."""
 from __future__ import annotations
 
 import logging
+import multiprocessing
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from svp.models import PlanRequest, PlanResult
@@ -82,3 +86,31 @@ def _navgrid_for(scenario: Scenario, request: PlanRequest) -> NavGrid:
     from svp.cache import load_or_build_grids
 
     return load_or_build_grids(scenario, resolution_m=request.params.resolution_m).navgrid
+
+
+def write_plans_pictures_apart(
+    scenario: Scenario,
+    plans: Sequence[tuple[PlanRequest, PlanResult, Path]],
+) -> list[list[Path] | str]:
+    """:func:`write_plan_pictures` for each (request, result, out_dir), in one spawned child.
+
+    For a caller that must outlive its pictures (a guide agent serving visitors): it never
+    hosts OpenGL, Mesa's threads or their memory, and a crash in the GL driver costs the
+    pictures, not the caller. Each plan's entry is its paths, or the one line saying why not.
+    """
+    done: list[list[Path] | str] = []
+    if not plans:
+        return done
+    ctx = multiprocessing.get_context("spawn")  # a forked child would inherit the caller's threads
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        for request, result, out_dir in plans:
+            try:
+                future = pool.submit(write_plan_pictures, scenario, request, result, out_dir)
+                done.append(future.result())
+            except BrokenProcessPool:
+                done.append("the pictures' process died (a crash in the GL driver?)")
+                done += ["not drawn: the pictures' process had died"] * (len(plans) - len(done))
+                break
+            except Exception as exc:  # the child's own error, pickled back: one line of it
+                done.append(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    return done

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ from svp import offscreen
 from svp.cli import main as svp_main
 from svp.errors import RequestError
 from svp.models import VISIBILITY_UNIT_SR, LandmarkRequest, PlanRequest, PlanResult, Point2, Pose2
+from svp.pictures import write
 from svp.pictures.labels import Label, _area, finish_with_labels
 from svp.pictures.maps import GUIDE_COLOUR, POINTED_COLOUR, ROUTE_COLOUR, VISITOR_COLOUR
 from svp.pictures.plan import draw_plan, write_plan_picture
@@ -240,12 +243,7 @@ def test_bad_input_exits_2_with_one_line(
 
 
 def _no_solution(scenario: Scenario) -> tuple[PlanRequest, PlanResult]:
-    request = PlanRequest(
-        guide=Point2(x=1.0, y=1.0),
-        visitor=Point2(x=1.5, y=1.6),
-        destination=Point2(x=9.0, y=1.0),
-        landmarks=[LandmarkRequest(name="sign_a", route_duration_s=5.0)],
-    )
+    request = PlanRequest.model_validate_json(_no_solution_json())
     return request, PlanResult(status="no_solution", reason="no state sees sign_a")
 
 
@@ -278,6 +276,60 @@ def test_a_plan_without_solution_shows_the_initial_views(
     one_panel = mimage.imread(written[1])
     two_panels = mimage.imread(written[2])
     assert one_panel.shape[1] < 800 and two_panels.shape[1] < 800  # initial view only
+
+
+def _die_drawing(*args: object) -> list[Path]:
+    os._exit(3)  # as a GL driver's abort would end the process
+
+
+@needs_egl
+def test_pictures_drawn_apart_leave_no_gl_in_the_caller_and_a_death_costs_only_them(
+    scene: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The demo's agent serves on after its pictures: they are drawn in a child process."""
+    monkeypatch.setenv("SVP_CACHE_DIR", str(scene[1]))
+    script = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from svp.models import PlanRequest, PlanResult\n"
+        "from svp.pictures.write import write_plans_pictures_apart\n"
+        "from svp.scenario import load_scenario\n"
+        f"request = PlanRequest.model_validate_json({_no_solution_json()!r})\n"
+        "result = PlanResult(status='no_solution', reason='no state sees sign_a')\n"
+        f"out = Path({str(tmp_path / 'apart')!r})\n"
+        f"[drawn] = write_plans_pictures_apart(load_scenario({str(scene[0])!r}), "
+        "[(request, result, out)])\n"
+        "print([p.name for p in drawn])\n"
+        "print(sorted(m for m in ('OpenGL', 'pyrender') if m in sys.modules))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    *_, names, gl_here = done.stdout.strip().splitlines()
+    assert names == "['plan.png', 'visitor_views.png', 'guide_views.png']"
+    assert gl_here == "[]"
+    assert mimage.imread(tmp_path / "apart" / "visitor_views.png").shape[1] > 200
+
+    scenario = load_scenario(scene[0])
+    request, result = _no_solution(scenario)
+    monkeypatch.setattr(write, "write_plan_pictures", _die_drawing)
+    drawn = write.write_plans_pictures_apart(
+        scenario, [(request, result, tmp_path / "a"), (request, result, tmp_path / "b")]
+    )
+    assert drawn == [
+        "the pictures' process died (a crash in the GL driver?)",
+        "not drawn: the pictures' process had died",
+    ]
+
+
+def _no_solution_json() -> str:
+    return PlanRequest(
+        guide=Point2(x=1.0, y=1.0),
+        visitor=Point2(x=1.5, y=1.6),
+        destination=Point2(x=9.0, y=1.0),
+        landmarks=[LandmarkRequest(name="sign_a", route_duration_s=5.0)],
+    ).model_dump_json()
 
 
 # --- bodies as the planner models them ------------------------------------------------------

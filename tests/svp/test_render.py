@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +15,7 @@ import trimesh
 
 from svp import offscreen, render
 from svp.cache import load_or_build_grids
+from svp.errors import SvpError
 from svp.models import (
     VISIBILITY_UNIT_SR,
     LandmarkRequest,
@@ -228,13 +232,74 @@ def test_worker_processes_give_the_same_grid(
     pooled = build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], workers=2, face_px=64)
     assert alone.solid_angle_sr.any()
     assert np.array_equal(alone.solid_angle_sr, pooled.solid_angle_sr)
+    # and both equal a renderer in this process, eye by eye
+    renderer = CubeMapRenderer(arrays=SceneArrays.from_scenario(scenario), face_px=64)
+    X, Y = nav.centers()
+    iy, ix = np.nonzero(nav.free)
+    for k in range(0, len(iy), 7):
+        eye = np.array([X[iy[k], ix[k]], Y[iy[k], ix[k]], nav.floor_z + 1.5])
+        here = renderer.solid_angles_sr(eye, measure=alone.solid_angle_sr[:, 0, iy[k], ix[k]] > 0)
+        assert np.allclose(here, alone.solid_angle_sr[:, 0, iy[k], ix[k]], rtol=1e-6, atol=0.0)
+
+
+@needs_egl
+def test_building_a_render_grid_leaves_no_gl_in_the_caller(tmp_path: Path) -> None:
+    """The planner's process (the guide agent's) never hosts OpenGL: workers render."""
+    scene = _scene(tmp_path)
+    script = (
+        "import sys\n"
+        "from svp.cache import load_or_build_grids\n"
+        "from svp.scenario import load_scenario\n"
+        f"grids = load_or_build_grids(load_scenario({str(scene)!r}), resolution_m=1.5, "
+        f"backend='render', cache_dir={str(tmp_path / 'cache')!r})\n"
+        "assert grids.visibility.solid_angle_sr.any()\n"
+        "print(sorted(m for m in ('OpenGL', 'pyrender') if m in sys.modules))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def _die_in_chunk(job: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    os._exit(3)  # as a GL driver's abort would end the worker
+
+
+@needs_egl
+def test_a_render_worker_that_dies_fails_the_build_in_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario = load_scenario(_scene(tmp_path))
+    nav = build_navgrid(scenario, resolution_m=1.5)
+    monkeypatch.setattr(render, "_worker_chunk", _die_in_chunk)
+    with pytest.raises(render.RenderWorkerDiedError) as err:
+        build_render_visibility_grid(scenario, nav, eye_heights_m=[1.5], face_px=16)
+    assert "\n" not in str(err.value)
+    assert str(err.value).startswith("a render worker process died while rendering visibility")
+    assert isinstance(err.value, SvpError)  # the planner's callers answer it as an error
+
+
+@pytest.fixture
+def without_egl(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """The EGL probe's interpreter finds a pyrender that cannot load libEGL, as on a machine
+    without the EGL packages; the real answer is asked again afterwards."""
+    fake = tmp_path / "no_egl"
+    (fake / "pyrender").mkdir(parents=True)
+    (fake / "pyrender" / "__init__.py").write_text(
+        "raise ImportError('libEGL.so.1: cannot open shared object file')\n"
+    )
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(fake), *sys.path]))
+    offscreen.egl_status.cache_clear()
+    yield
+    offscreen.egl_status.cache_clear()
 
 
 def test_missing_egl_is_one_clear_line_and_rays_still_work(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, without_egl: None
 ) -> None:
-    monkeypatch.setitem(sys.modules, "pyrender", None)  # import fails, as without EGL
-    monkeypatch.setattr(offscreen, "_shared_offscreen", None)
+    problem = offscreen.egl_status()
+    assert problem is not None and "libEGL.so.1" in problem
     scenario = load_scenario(_scene(tmp_path))
     with pytest.raises(RenderUnavailableError) as err:
         load_or_build_grids(scenario, resolution_m=1.5, backend="render", cache_dir=tmp_path)
