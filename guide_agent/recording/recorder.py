@@ -29,7 +29,6 @@ the file's metadata), what is kept of waiting requests, the channels and the ids
 
 from __future__ import annotations
 
-import json
 import logging
 import queue
 import threading
@@ -43,6 +42,7 @@ import zenoh
 from foxglove.channels import PoseInFrameChannel, SceneUpdateChannel
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
 from pydantic import BaseModel
+from pydantic_core import from_json
 
 from guide_agent.recording.channels import (
     MALFORMED_PAYLOAD_CHARS,
@@ -329,8 +329,11 @@ class Recorder:
             if model is not None:
                 message = model.model_validate_json(sample.payload)
             else:
-                json.loads(sample.payload)  # other keys: any JSON, recorded schemaless
-        except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+                # other keys: any JSON, recorded schemaless. pydantic-core's parser, not json's:
+                # it has its own depth limit, where json's recursion in this thread can abort the
+                # process when another thread lowers the recursion limit meanwhile
+                from_json(sample.payload)
+        except (ValueError, UnicodeDecodeError) as exc:
             self._write_malformed(sample, exc)
             return
         item = _Decoded(sample=sample, suffix=suffix, model=model, message=message)

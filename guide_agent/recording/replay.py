@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mcap.reader import make_reader
+from pydantic_core import from_json
 
 from guide_agent.demo import Timeline
 from guide_agent.recording.channels import suffix_of
@@ -89,7 +90,7 @@ def _summary(timeline: Timeline, entry: Entry) -> list[str]:
     if entry.message_encoding != "json":
         return []
     if suffix == "recording/malformed":
-        bad = json.loads(entry.data)
+        bad = from_json(entry.data)
         return [f"malformed payload on {suffix_of(str(bad.get('key')))}: {bad.get('error')}"]
     try:
         return timeline.describe(suffix, entry.data)
@@ -156,7 +157,7 @@ def timeline_json(recording: Recording) -> dict[str, Any]:
         decoded: Any = None
         if entry.message_encoding == "json":
             try:
-                decoded = json.loads(entry.data)
+                decoded = from_json(entry.data)
             except ValueError:
                 decoded = None
         messages.append(

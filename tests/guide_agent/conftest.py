@@ -8,7 +8,6 @@ route for one another). Every session is closed at teardown.
 
 from __future__ import annotations
 
-import json
 import shutil
 import threading
 import time
@@ -19,6 +18,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from pydantic_core import from_json
 
 from guide_agent.options import LEAF_LISTEN
 from guide_agent.transport import ZenohOptions, free_port, open_session
@@ -158,8 +158,8 @@ class Recorder:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
         try:
-            data = json.loads(sample.payload.to_bytes())
-        except (ValueError, RecursionError):  # junk, or nested deeper than json's stack
+            data = from_json(sample.payload.to_bytes())  # not json's: see tests/guide_agent/net.py
+        except ValueError:  # junk, or nested deeper than its limit
             data = sample.payload.to_bytes()
         with self._cond:
             self.records.append(Record(time.monotonic(), key, data))

@@ -3,13 +3,13 @@ recorder of everything published under a robot's prefix."""
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import zenoh
+from pydantic_core import from_json
 
 from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import Keys
@@ -51,8 +51,10 @@ class Recorder:
     def _on(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
         try:
-            data = json.loads(sample.payload.to_bytes())
-        except (ValueError, RecursionError):  # junk, or nested deeper than json's stack
+            # pydantic-core's parser: json's would recurse in this callback thread, which aborts
+            # the process when hypothesis lowers the recursion limit meanwhile (issue 11)
+            data = from_json(sample.payload.to_bytes())
+        except ValueError:  # junk, or nested deeper than its limit
             data = None
         with self._lock:
             self.records.append((key, data))

@@ -32,6 +32,7 @@ import pytest
 import zenoh
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
+from pydantic_core import from_json
 
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
@@ -528,8 +529,8 @@ def as_recorded(payload: Any) -> str:
     """A payload as the test's recorder keeps it (its JSON, or None), comparable and hashable."""
     if isinstance(payload, bytes):
         try:
-            payload = json.loads(payload)
-        except (ValueError, RecursionError):
+            payload = from_json(payload)  # the recorder's parser (tests/guide_agent/net.py)
+        except ValueError:
             payload = None
     try:
         return json.dumps(payload, sort_keys=True)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -449,6 +451,65 @@ def test_a_rejection_heard_before_its_request_still_opens_its_file_with_it(
     else:
         assert said == ["dialogue/request", "dialogue/say", "task/result"]
     assert read_mcap(path).metadata["task"]["outcome"] == "rejected"
+
+
+#: A child interpreter records deeply nested payloads on a schemaless key in a thread, while
+#: its main thread raises and restores the recursion limit the way hypothesis does around each
+#: example, with a gc callback like hypothesis's. json's parser, recursing in that thread, can
+#: then abort the whole process ("Cannot recover from stack overflow"): issue 11's SIGABRT.
+DEEP_RECORDING = """
+import gc, sys, threading, time
+from pathlib import Path
+from guide_agent.recording.recorder import Recorder, Sample
+from guide_msgs.keys import Keys
+from svp.scenario import load_scenario
+
+def gc_callback(phase, info):
+    try:
+        time.perf_counter()
+    except RecursionError:
+        pass
+
+gc.callbacks.insert(0, gc_callback)
+gc.set_threshold(50)
+recorder = Recorder(session=None, keys=Keys("deep"), scenario=load_scenario(sys.argv[1]),
+                    directory=Path(sys.argv[2]))
+deep = b"[" * 4500 + b"]" * 4500
+stop = threading.Event()
+handled = []
+
+def record():
+    while not stop.is_set():
+        recorder._handle(Sample(key="guide/deep/vendor/extra", payload=deep, log_time_ns=1))
+        handled.append(1)
+
+thread = threading.Thread(target=record)
+thread.start()
+give_up = time.monotonic() + float(sys.argv[3])
+while time.monotonic() < give_up:
+    sys.setrecursionlimit(6000)
+    time.sleep(0.002)
+    sys.setrecursionlimit(1000)
+    time.sleep(0.0001)
+stop.set()
+thread.join()
+print(len(handled))
+"""
+
+
+def test_deeply_nested_payloads_never_abort_the_recorder_s_process(
+    hall: Hall, tmp_path: Path
+) -> None:
+    done = subprocess.run(
+        [sys.executable, "-X", "faulthandler", "-c", DEEP_RECORDING]
+        + [str(hall.root), str(tmp_path), "6"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert int(done.stdout.strip()) > 100  # it recorded (as malformed) all along
 
 
 # --- the commands -----------------------------------------------------------------------------
