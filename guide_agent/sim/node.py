@@ -176,6 +176,7 @@ class World:
             if self._stop.is_set():
                 break
             now = time.monotonic()
+            stamp = time.time()  # the instant these states hold, however late they go out
             try:
                 message = self._decode(key, payload) if key else None
                 with self._lock:
@@ -183,7 +184,7 @@ class World:
                     last_wall = now
                     if message is not None:
                         out += self.sim.handle(message)
-                self._publish(out)
+                self._publish(out, stamp=stamp)
             except Exception:  # the world must keep running whatever happens
                 log.exception("sim step failed")
 
@@ -195,14 +196,16 @@ class World:
         message = decode(model, payload, key=key)
         return message if isinstance(message, INCOMING_TYPES) else None
 
-    def _publish(self, out: list[Outgoing]) -> None:
+    def _publish(self, out: list[Outgoing], *, stamp: float) -> None:
+        """Publish what a step produced; states carry ``stamp``, the wall time of that step,
+        not of their sending (a thread held up between the two would skew their motion)."""
         for item in out:
             pub = self._pubs.get(item.topic)
             if pub is None:
                 continue
             message: Message = item.message
             if isinstance(message, HumanState | NavState):
-                message = message.model_copy(update={"stamp": time.time()})
+                message = message.model_copy(update={"stamp": stamp})
             try:
                 pub.put(message.to_bytes())
             except Exception as exc:  # a closing session
