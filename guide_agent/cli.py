@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "kiosk": ("guide_agent.kiosk.command", "the visitor kiosk and operator web pages"),
     "replay": ("guide_agent.recording.replay", "the timeline of a recorded task (MCAP file)"),
     "router": ("guide_agent.router", "a Zenoh router between the robot and remote screens"),
+    "ros2": ("guide_agent.ros2.command", "a ROS 2 robot (Nav2, tracker, speech, RViz) as world"),
 }
 
 
