@@ -133,6 +133,7 @@ class Ros2Bridge:
         self._robot: tuple[float, float, float] | None = None  # x, y, yaw
         self._gesture: _Gesture | None = None
         self._phase = "idle"
+        self._requesters: dict[str, str] = {}  # request id -> visitor id, until it is served
         self._tracked_since_s = 0.0  # when the phase became one that tracks the visitor
         self._stale_said = False
         self._warned: set[str] = set()
@@ -360,11 +361,15 @@ class Ros2Bridge:
                 self._gesture_state(message.gesture_id, "aborted", "canceled")
         elif isinstance(message, Utterance):
             self._speak(message, now_s)
-        elif isinstance(message, GuidanceRequest):
-            if message.visitor_id != self.visitor_id:
-                log.info("tracking visitor_pose as visitor %s", message.visitor_id)
-            self.visitor_id = message.visitor_id
+        elif isinstance(message, GuidanceRequest):  # whose id the tracked person gets once
+            self._requesters[message.request_id] = message.visitor_id  # the agent serves it
+            while len(self._requesters) > 64:
+                del self._requesters[next(iter(self._requesters))]
         elif isinstance(message, TaskStatus):
+            visitor_id = self._requesters.pop(message.request_id or "", None)
+            if visitor_id is not None and visitor_id != self.visitor_id:
+                log.info("tracking visitor_pose as visitor %s", visitor_id)
+                self.visitor_id = visitor_id
             if message.phase in TRACKED_PHASES and self._phase not in TRACKED_PHASES:
                 self._tracked_since_s = now_s
             self._phase = message.phase
@@ -385,13 +390,12 @@ class Ros2Bridge:
             )
             return
         future = client.call_async(convert.cancel_request(nav2_id))
-        future.add_done_callback(
-            lambda f: (
-                self._inbox.put(("cancel_response", (nav2_id, f.result())))
-                if f.result() is not None
-                else None
-            )
-        )
+
+        def answered(done: Any) -> None:  # the executor's thread: hand it to the bridge's
+            if not done.cancelled() and done.exception() is None and done.result() is not None:
+                self._inbox.put(("cancel_response", (nav2_id, done.result())))
+
+        future.add_done_callback(answered)
         log.info("cancel_goal sent for Nav2 goal %s", nav2_id.hex())
 
     def _point(self, gesture: PointGesture, now_s: float) -> None:

@@ -75,6 +75,7 @@ def main() -> int:
     p.add_argument("--agent-arg", action="append", default=[])
     p.add_argument("--bridge-arg", action="append", default=[])
     p.add_argument("--robot-arg", action="append", default=[])
+    p.add_argument("--dialogue-arg", action="append", default=[])
     a = p.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     keys = Keys("guide")
@@ -139,7 +140,15 @@ def main() -> int:
             return 1
         children.spawn(
             "dialogue",
-            [*cli, "dialogue", a.scenario, "--destination", a.destination, *common],
+            [
+                *cli,
+                "dialogue",
+                a.scenario,
+                "--destination",
+                a.destination,
+                *common,
+                *a.dialogue_arg,
+            ],
         )
         deadline = time.monotonic() + a.timeout_s
         while time.monotonic() < deadline:

@@ -72,7 +72,8 @@ def run_case(out: Path, *args: str, timeout_s: float = 150.0) -> Report:
 
 
 def test_the_whole_task_runs_on_a_ros2_robot(tmp_path: Path) -> None:
-    r = run_case(tmp_path)
+    # a visitor id of the dialogue's own: the tracked person is published as the requester
+    r = run_case(tmp_path, "--dialogue-arg=--visitor-id=v42")
     (result,) = r.results
     assert result["outcome"] == "succeeded", result
     plan = r.on("task/plan")[0]["result"]
@@ -112,7 +113,7 @@ def test_the_whole_task_runs_on_a_ros2_robot(tmp_path: Path) -> None:
     assert np.allclose(route["points"], said_path) and len(route["points"]) == len(said_path)
 
     # the tracked visitor reached the agent: eye height from z, walking speed from the poses
-    humans = r.on("perception/human/visitor")
+    humans = r.on("perception/human/v42")
     assert humans and {h["eye_height_m"] for h in humans} == {EYE_HEIGHT_M}
     walking = [
         h
