@@ -27,7 +27,13 @@ import zenoh
 
 from guide_agent.agent import GuideAgent
 from guide_agent.config import AgentConfig
-from guide_agent.delivery import reliable_publisher, reliable_subscriber
+from guide_agent.delivery import (
+    DEFAULT_DELIVERY,
+    LIVE_ONLY,
+    DeliveryConfig,
+    reliable_publisher,
+    reliable_subscriber,
+)
 from guide_agent.dialogue import ScriptedDialogue
 from guide_agent.ledger import RESTARTED
 from guide_agent.sim.config import WorldConfig
@@ -501,3 +507,58 @@ def test_ten_tasks_over_a_lossy_link_all_succeed(desk: Desk) -> None:
     finally:
         proxy.close()
         s.close()
+
+
+@pytest.mark.parametrize("config", [LIVE_ONLY, DEFAULT_DELIVERY], ids=["live", "history"])
+def test_every_sample_put_during_an_outage_is_recovered_once_in_order(
+    config: DeliveryConfig,
+) -> None:
+    """Ten samples on one key while the router is down: the screen gets all ten after it is
+    back, each once, in order, with nothing published after the outage to reveal the gap (the
+    publisher's heartbeat must). The oracle is the sequence the test put."""
+    key = f"guide/outage{uuid.uuid4().hex[:6]}/dialogue/say"
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sessions: list[zenoh.Session] = []
+
+    def router() -> zenoh.Session:
+        return open_session(ZenohOptions(listen=(router_endpoint,), mode="router"))
+
+    hub = router()
+    robot = open_session(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(router_endpoint,)))
+    screen = open_session(ZenohOptions(listen=(), connect=(router_endpoint,), mode="client"))
+    sessions += [robot, screen]
+    got: list[int] = []
+    lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        with lock:
+            got.append(int(sample.payload.to_bytes()))
+
+    pub = reliable_publisher(robot, key)
+    sub = reliable_subscriber(screen, key, on_sample, config=config)
+    try:
+        before = [0, 1, 2]
+        for i in before:
+            pub.put(str(i).encode())
+        assert wait_until(lambda: len(got) == len(before), guard_s=10.0), got
+        hub.close()
+        time.sleep(0.5)  # the link is down: both sides have seen the router go
+        during = list(range(3, 13))
+        for i in during:
+            pub.put(str(i).encode())
+        hub = router()
+        expected = before + during
+        assert wait_until(lambda: len(got) >= len(expected), guard_s=20.0), (
+            f"recovered {len(got) - len(before)} of the {len(during)} put during the outage"
+        )
+        # an ordered sentinel after the outage: anything duplicated would arrive before it
+        pub.put(b"13")
+        assert wait_until(lambda: 13 in got, guard_s=10.0)
+        with lock:
+            assert got == [*expected, 13]
+    finally:
+        sub.undeclare()
+        pub.undeclare()
+        for s in reversed(sessions):
+            s.close()
+        hub.close()
