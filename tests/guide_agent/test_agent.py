@@ -394,12 +394,9 @@ def test_world_dying_mid_guiding_fails_the_task_with_the_reason(
     assert d.finished(10.0), "the task never ended"
     (result,) = d.results
     assert result.outcome == "failed"
-    assert result.reason is not None
-    assert (
-        "lost sight of the visitor" in result.reason
-        or "navigation has not reported" in result.reason
-        or "the sim died" in result.reason  # its liveliness token went (tests/.../test_faults.py)
-    )
+    # its liveliness token goes within a step of its last message, long before the silence
+    # (10 world s) or the lost visitor (10 world s) could end the task: the death is the reason
+    assert result.reason is not None and "the sim died" in result.reason, result.reason
     assert acts(d)[-1] == "apologize"
 
 

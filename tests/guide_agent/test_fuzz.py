@@ -23,6 +23,7 @@ import logging
 import math
 import re
 import time
+import uuid
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -34,6 +35,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from pydantic_core import from_json
 
+from guide_msgs.messages import GuidanceRequest
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
 from tests.guide_agent.test_agent import System, agent_alive
@@ -607,9 +609,20 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
         assert s.recorder.wait_for(
             lambda rec: len(rec.on("task/result")) >= len(asked), guard_s=20.0
         )
-        time.sleep(0.3)  # a second result for one of them would show up now
+        # an ordered sentinel, not a sleep: requests are served in turn, so a second service
+        # of one of them would be queued, and answered, before this one is
+        sentinel = f"sentinel-{uuid.uuid4().hex[:6]}"
+        pub.put(
+            GuidanceRequest(
+                request_id=sentinel, visitor_id="visitor", destination="nowhere"
+            ).to_bytes()
+        )
+        assert s.recorder.wait_for(
+            lambda rec: any(r["request_id"] == sentinel for r in rec.on("task/result")),
+            guard_s=20.0,
+        )
         answered = Counter(r["request_id"] for r in s.recorder.on("task/result"))
-        assert answered == Counter(asked)
+        assert answered == Counter([*asked, sentinel])
         # they ask for no destination of the scene: each is refused, naming what was asked
         results = s.recorder.on("task/result")
         assert all(r["outcome"] == "rejected" and "nowhere" in r["reason"] for r in results)

@@ -29,7 +29,7 @@ from guide_agent.kiosk.command import add_arguments, settings_from_args
 from guide_agent.kiosk.server import KioskServer
 from guide_agent.kiosk.suggest import Places
 from guide_agent.transport import free_port
-from guide_msgs.keys import Keys
+from guide_msgs.keys import AGENT, Keys
 from tests.guide_agent.conftest import Hall, Recorder, ZenohNet
 from tests.guide_agent.test_demo import processes_with
 
@@ -111,7 +111,7 @@ def test_websockets_from_another_origin_are_refused(bare: Callable[..., KioskSer
 
 
 def test_malformed_messages_get_an_error_and_the_connection_stays(
-    bare: Callable[..., KioskServer], recorder: Recorder
+    bare: Callable[..., KioskServer], recorder: Recorder, zenoh_net: ZenohNet, keys: Keys
 ) -> None:
     s = bare()
     with connect(ws_url(s)) as ws:
@@ -146,8 +146,23 @@ def test_malformed_messages_get_an_error_and_the_connection_stays(
         got = recv(ws)
         assert got["type"] == "suggestions" and got["seq"] == 3
         assert [i["name"] for i in got["items"]] == ["cafe"]
-    time.sleep(0.3)
-    assert recorder.on("dialogue/request") == []
+        # an ordered sentinel, not a sleep: once an agent is up, a good ask goes out on the
+        # kiosk's one request publisher, after anything the bad messages would have sent
+        token = zenoh_net.session().liveliness().declare_token(keys.alive(AGENT))
+        try:
+            deadline = time.monotonic() + 10.0
+            while True:  # "not ready" until the kiosk has seen the token; then "asked"
+                ws.send(json.dumps({"type": "ask", "text": "cafe"}))
+                reply = recv(ws)
+                if reply["type"] == "asked" or time.monotonic() > deadline:
+                    break
+                assert reply["type"] == "notice", reply
+                time.sleep(0.05)
+            assert reply["type"] == "asked", reply
+            assert recorder.wait_for(lambda _: bool(recorder.on("dialogue/request")))
+            assert [r["destination"] for r in recorder.on("dialogue/request")] == ["cafe"]
+        finally:
+            token.undeclare()
 
 
 def test_an_oversized_message_closes_only_that_connection(

@@ -265,7 +265,7 @@ def test_searches_agree_here_and_report_themselves(wall_planner: Planner) -> Non
         assert result.states_explored > 0 and result.cost is not None
         costs[search] = result.cost
     assert costs["propagation"] == pytest.approx(costs["exhaustive"])
-    assert costs["propagation_restart"] >= costs["exhaustive"] - 1e-9
+    assert costs["propagation_restart"] == pytest.approx(costs["exhaustive"])
 
 
 def test_plans_from_two_threads_agree(wall_planner: Planner) -> None:
@@ -365,8 +365,8 @@ def _check_plan(
     # visibility, from the mesh (tolerance: eye-height interpolation and ray sampling)
     seen_g = caster.landmark_solid_angle(g, lm.index) / VISIBILITY_UNIT_SR
     seen_v = caster.landmark_solid_angle(v, lm.index) / VISIBILITY_UNIT_SR
-    assert seen_g >= 0.8 * params.v_min_guide
-    assert seen_v >= 0.8 * params.v_min_visitor / acuity
+    assert seen_g >= 0.97 * params.v_min_guide
+    assert seen_v >= 0.97 * params.v_min_visitor / acuity
     # interaction distance, bodies apart
     d_gv = math.dist(g[:2], v[:2])
     assert (d_gv - params.interaction_distance_m) ** 2 < (
@@ -417,11 +417,11 @@ def _check_plan(
 
 
 def test_every_ok_plan_meets_every_constraint(wall_planner: Planner) -> None:
-    """The property over 30 requests; most of them must be ok, or it would check nothing."""
+    """The property over 120 requests; most of them must be ok, or it would check nothing."""
     statuses: list[str] = []
 
     @settings(
-        max_examples=30,
+        max_examples=120,
         deadline=None,
         suppress_health_check=[HealthCheck.function_scoped_fixture],
         derandomize=True,
@@ -470,8 +470,8 @@ def test_every_ok_plan_meets_every_constraint(wall_planner: Planner) -> None:
         )
 
     check()
-    assert len(statuses) >= 30
-    assert statuses.count("ok") >= 10, statuses
+    assert len(statuses) >= 120
+    assert statuses.count("ok") >= 40, statuses
 
 
 def test_a_destination_the_visitor_cannot_reach_is_where_the_visitor_leaves_the_map() -> None:

@@ -164,7 +164,7 @@ def test_longer_range_lets_the_guide_use_the_well_seen_landmark() -> None:
     assert far.cost < near.cost
 
 
-def test_propagation_equals_exhaustive_in_an_open_room_and_never_beats_it() -> None:
+def test_both_propagations_equal_exhaustive_and_reach_every_state_in_an_open_room() -> None:
     rng = np.random.default_rng(7)
     free = room()
     ny, nx = free.shape
@@ -188,13 +188,13 @@ def test_propagation_equals_exhaustive_in_an_open_room_and_never_beats_it() -> N
         restart = propagation(ev, restart_on_improvement=True)
         assert best.state is not None
         assert plain.cost == pytest.approx(best.cost)
-        assert restart.cost >= best.cost - 1e-9
+        assert restart.cost == pytest.approx(best.cost)
         # nothing blocks the waves in an open room: the propagation reaches every state there
         # is, counted here from the problem alone (guide cells in range, times the directions
         # whose spot is free), and the exhaustive search evaluates those same states
         expected = in_range_states(p, max_range_m=3.0)
         assert best.states_explored == plain.states_explored == expected
-        assert restart.states_explored <= expected
+        assert restart.states_explored == expected
 
 
 def test_propagation_stays_within_range_plus_one_shell() -> None:
