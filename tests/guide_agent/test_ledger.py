@@ -183,3 +183,53 @@ def test_the_history_of_results_is_bounded(outbox: Outbox) -> None:
         ledger.finish(_result(f"r{i}"))
     assert [r.request_id for r in ledger.results] == ["r2", "r3", "r4"]
     assert len(outbox.results()) == 5
+
+
+def test_finished_requests_are_pruned_only_past_a_tenth_over_the_bound(outbox: Outbox) -> None:
+    """finished_kept 10: the table may grow to 11 rows (10 x 1.1) before the oldest finished
+    ones go, and then it keeps the 10 newest. Counted by hand: the 12th finish removes the
+    rows of r0 and r1 (sequence numbers 1 and 2, at most 12 - 10)."""
+    ledger = ResultLedger(send=outbox.send, apologize=outbox.apologize, finished_kept=10)
+    for i in range(11):
+        assert ledger.accept(_request(f"r{i}"))
+        assert ledger.finish(_result(f"r{i}"))
+    assert ledger.accept(_request("r0")) is False  # 11 rows: none forgotten yet
+    assert ledger.accept(_request("r11"))
+    assert ledger.finish(_result("r11"))
+    assert ledger.accept(_request("r2")) is False  # the oldest kept
+    assert ledger.accept(_request("r1")) is True  # forgotten: a new request now
+    assert ledger.accept(_request("r0")) is True
+
+
+def test_the_ledger_is_used_from_other_threads(outbox: Outbox) -> None:
+    """The agent's tick thread accepts and finishes; stop() recovers from the main thread."""
+    import threading
+
+    ledger = ResultLedger(send=outbox.send, apologize=outbox.apologize)
+    errors: list[BaseException] = []
+
+    def serve() -> None:
+        try:
+            assert ledger.accept(_request("t1"))
+            assert ledger.finish(_result("t1"))
+            assert ledger.accept(_request("t2"))
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the test's thread
+            errors.append(exc)
+
+    worker = threading.Thread(target=serve)
+    worker.start()
+    worker.join()
+    assert errors == []
+    assert ledger.recover() == 1
+    assert [(r.request_id, r.outcome) for r in outbox.results()] == [
+        ("t1", "succeeded"),
+        ("t2", "failed"),
+    ]
+
+
+def test_a_ledger_in_folders_that_do_not_exist_yet_makes_them(tmp_path: Path) -> None:
+    path = tmp_path / "state" / "svp-guide" / "robots" / "ledger.sqlite"
+    ledger = ResultLedger(send=lambda r: None, apologize=lambda r: None, path=path)
+    assert ledger.accept(_request("first"))
+    ledger.close()
+    assert path.is_file()
