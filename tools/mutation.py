@@ -39,22 +39,23 @@ from queue import Queue
 ROOT = Path(__file__).resolve().parent.parent
 
 #: module -> the tests that cover it (pytest arguments, relative to the repository).
-MODULES: dict[str, list[str]] = {
+MODULES: dict[str, list[str]] = {  # quickest first: with -x a killed mutant ends early
     "svp/constraints.py": [
+        "tests/svp/test_cost.py",
+        "tests/svp/test_search.py",
         "tests/svp/test_acceptable_placements.py",
         "tests/svp/test_planner.py",
-        "tests/svp/test_search.py",
     ],
     "svp/cost.py": [
         "tests/svp/test_cost.py",
         "tests/svp/test_search.py",
         "tests/svp/test_planner.py",
     ],
-    "svp/placement.py": ["tests/svp/test_planner.py", "tests/svp/test_acceptable_placements.py"],
+    "svp/placement.py": ["tests/svp/test_acceptable_placements.py", "tests/svp/test_planner.py"],
     "svp/measure.py": [
-        "tests/svp/test_planner.py",
         "tests/svp/test_bodies.py",
         "tests/svp/test_acceptable_placements.py",
+        "tests/svp/test_planner.py",
     ],
     "svp/search.py": ["tests/svp/test_search.py", "tests/svp/test_planner.py"],
     "guide_agent/ledger.py": ["tests/guide_agent/test_ledger.py"],

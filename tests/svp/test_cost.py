@@ -154,3 +154,26 @@ def test_elevation() -> None:
     )
     assert e[0] == pytest.approx(math.pi / 4)
     assert e[1] == pytest.approx(math.pi / 2)
+
+
+def test_the_interaction_distance_limits_are_strict_and_the_collision_limit_is_not() -> None:
+    """At D_I = 1 m with a 50 % tolerance the ring is (0.5, 1.5) m, open at both ends (the
+    paper's strict inequality, exact in binary); bodies may touch the collision distance."""
+    params = PlannerParams(
+        interaction_distance_m=1.0, interaction_tolerance=0.5, collision_distance_m=0.6
+    )
+    g, v = GuideModel(), VisitorModel()  # 0.3 + 0.25 m: less than the collision distance
+    ok = [
+        bool(interaction_distance_ok(d, params=params, guide=g, visitor=v))
+        for d in (1.5, 1.4999, 0.6, 0.5999)
+    ]
+    assert ok == [False, True, True, False]
+
+
+def test_the_cached_ring_cannot_be_written_to() -> None:
+    """Every request with the same D_I shares one ring: a caller writing into it would move
+    every later visitor, so its arrays are read-only."""
+    ring = ring_for(PlannerParams(), GuideModel(), VisitorModel())
+    for array in (ring.angles_rad, ring.offsets_m, ring.distances_m):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 1.0

@@ -334,3 +334,43 @@ def test_the_re_measurement_walks_down_the_ranking_and_counts_what_it_rejects() 
 
     none = choose(ev, outcome, refuse_all, max_candidates=50)
     assert none.state is None and none.rejected == 50 and none.remeasured == 50
+
+
+@pytest.mark.parametrize(
+    ("change", "headline", "counted"),
+    [
+        ({"center_z": 40.0}, "too high for the robot to point at", "by pointing elevation"),
+        ({"t_max_s": 0.5}, "takes longer than 0.5 s", "by time"),
+        (
+            {"side_by_side_tolerance_rad": 1e-9, "side_by_side_angle_rad": 1.234567},
+            "lets them stand side by side",
+            "by side-by-side angle",
+        ),
+    ],
+    ids=["elevation", "time", "side-by-side"],
+)
+def test_no_solution_names_the_constraint_that_bound(
+    change: dict[str, float], headline: str, counted: str
+) -> None:
+    """Both see the landmark well everywhere; one later constraint alone rules every state out,
+    and the answer names it, in its headline and in the counts (by the stage it was set)."""
+    free = room()
+    ny, nx = free.shape
+    center_z = change.pop("center_z", 2.0)
+    params = PlannerParams(**change)  # type: ignore[arg-type]
+    p = make_problem(
+        free=free,
+        guide_score=np.full((1, ny, nx), 2.0),
+        landmark_center=np.array([[3.0, 6.0, center_z]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+        params=params,
+    )
+    ev = evaluate(p)
+    assert exhaustive(ev).state is None
+    reason = ev.reason()
+    assert headline in reason.split(":")[0]
+    assert counted in reason
+    others = {"by guide visibility", "by visitor visibility", "by pointing elevation", "by time"}
+    assert not any(o in reason for o in others - {counted})
