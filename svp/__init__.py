@@ -1,7 +1,11 @@
 """SVP: the Shared Visual Perspective planner (Waldhart, Clodic, Alami, 2018).
 
-Geometry and planning only: nothing here knows of Zenoh or behaviour trees.
+Geometry and planning only: nothing here knows of Zenoh or behaviour trees. Importing the
+package stays light (pydantic only), so a peer that decodes plans needs no mesh library:
+``Scenario`` and ``load_scenario`` load trimesh when first used.
 """
+
+from typing import TYPE_CHECKING, Any
 
 from svp.errors import RequestError, ScenarioError, SvpError
 from svp.models import (
@@ -14,7 +18,18 @@ from svp.models import (
     Pose2,
     VisitorModel,
 )
-from svp.scenario import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from svp.scenario import Scenario, load_scenario
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Scenario", "load_scenario"):
+        from svp import scenario
+
+        return getattr(scenario, name)
+    raise AttributeError(f"module 'svp' has no attribute {name!r}")
+
 
 __all__ = [
     "GuideModel",

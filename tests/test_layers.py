@@ -108,3 +108,23 @@ def test_the_reader_sees_a_cycle_when_there_is_one(tmp_path: Path) -> None:
     )
     assert "svp.b" in _imports(a, "svp.a")
     assert "svp.a" in _imports(b, "svp.b")
+
+
+def test_the_messages_import_with_pydantic_alone() -> None:
+    """A dialogue screen or a kiosk peer decodes the messages without the planner's heavy
+    dependencies: with trimesh, numpy, scipy, embreex and zenoh made unimportable, the message
+    models and keys still import, and a plan result still parses."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "for m in ('trimesh', 'numpy', 'scipy', 'embreex', 'zenoh', 'networkx'):\n"
+        "    sys.modules[m] = None\n"
+        "from guide_msgs.keys import Keys\n"
+        "from guide_msgs.messages import TaskPlan, TaskResult, Utterance\n"
+        "r = TaskResult.model_validate_json(b'{\"request_id\": \"r1\", \"outcome\": \"failed\"}')\n"
+        "assert r.outcome == 'failed' and Keys('g').task_result == 'guide/g/task/result'\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
