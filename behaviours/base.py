@@ -216,7 +216,7 @@ class TaskBehaviour(py_trees.behaviour.Behaviour):
         self.ctx.phase_changed()
 
     def was_running(self, new_status: Status) -> bool:
-        """True when ``terminate`` is a pre-emption of a running behaviour (FACTS.md: parents
+        """True when ``terminate`` is a pre-emption of a running behaviour (docs/sources.md: parents
         also call ``terminate(INVALID)`` on children that already finished)."""
         return new_status == Status.INVALID and self.status == Status.RUNNING
 

@@ -1,6 +1,6 @@
 """Pointing at a landmark and holding the gesture (``gesture/point`` out, ``gesture/state`` in).
 
-Defaults from the authors' supervisor (FACTS.md): the pointing is held 2.5 s.
+Defaults from the authors' supervisor (docs/sources.md): the pointing is held 2.5 s.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """What the world reports, onto the blackboard, and the visitor as perception reports it
 (``perception/human/{visitor_id}``, HumanState): located, following, arrived, lost.
 
-Defaults follow the supervisor the authors drove their planner with (FACTS.md): perception is
+Defaults follow the supervisor the authors drove their planner with (docs/sources.md): perception is
 lost after 10 s without a HumanState.
 """
 
@@ -19,7 +19,7 @@ from svp.models import Pose2
 
 log = logging.getLogger(__name__)
 
-#: No HumanState for this long (world seconds) and the visitor counts as lost (FACTS.md).
+#: No HumanState for this long (world seconds) and the visitor counts as lost (docs/sources.md).
 PERCEPTION_LOST_S = 10.0
 
 

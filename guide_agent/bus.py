@@ -138,7 +138,7 @@ class Bus:
     human states, gesture states and answers as of the last poll, and :meth:`publish` sends a
     behaviour's command on its key. ``clock`` is monotonic seconds.
 
-    Delivery (INTERFACES.md): ``dialogue/say``, ``task/status`` and ``task/result`` go out
+    Delivery (docs/interfaces.md): ``dialogue/say``, ``task/status`` and ``task/result`` go out
     through AdvancedPublishers and ``dialogue/request`` and ``dialogue/answer`` come in through
     AdvancedSubscribers, so a link that drops for a few seconds loses nothing."""
 

@@ -19,7 +19,7 @@ from svp.models import GuideModel, PlannerParams
 class AgentConfig(BaseModel):
     """Every wait of the agent, with its default. World seconds are divided by ``time_scale``;
     the planner's timeout is compute time and is not. Defaults marked (F) are those of the
-    supervisor the paper's authors used (FACTS.md).
+    supervisor the paper's authors used (docs/sources.md).
 
     Request policy (docs/RELIABILITY.md): requests are served one at a time in arrival order;
     at most ``queue_size`` wait beside the one in service and any more are answered

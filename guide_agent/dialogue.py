@@ -169,7 +169,7 @@ class ScriptedDialogue:
         if self._thread is not None:
             return
         k = self.keys
-        # delivery (INTERFACES.md): what the robot says and the results come through
+        # delivery (docs/interfaces.md): what the robot says and the results come through
         # AdvancedSubscribers, so a link that drops for a few seconds loses none of them
         self._handles.append(reliable_subscriber(self.session, k.dialogue_say, self._on_say))
         self._handles.append(reliable_subscriber(self.session, k.task_result, self._on_result))

@@ -1,6 +1,6 @@
 """Exactly-once task results that survive a restart: every GuidanceRequest the agent accepts gets
 one TaskResult, a request_id seen twice is one request, and no result goes out for a request
-that was never accepted or already has its result (INTERFACES.md).
+that was never accepted or already has its result (docs/interfaces.md).
 
 The ledger decides whether a result may go out and sends it; the agent decides which result
 (the tree's, a rejection, a failure when the task breaks or the agent stops). With a ``path``

@@ -1,4 +1,4 @@
-"""Command-line options every Zenoh process of the guide task shares (INTERFACES.md).
+"""Command-line options every Zenoh process of the guide task shares (docs/interfaces.md).
 
 Kept apart from ``cli.py`` so that a subcommand's module never imports the command that
 wires it (imports run one way: cli -> subcommands -> options -> transport)."""
@@ -15,7 +15,7 @@ LEAF_LISTEN = "tcp/127.0.0.1:0"
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser, *, default_listen: str | None) -> None:
-    """The options every Zenoh command shares (INTERFACES.md)."""
+    """The options every Zenoh command shares (docs/interfaces.md)."""
     g = parser.add_argument_group("zenoh")
     g.add_argument("--robot", default="guide", help="robot id: keys live under guide/ROBOT/")
     g.add_argument(

@@ -1,7 +1,7 @@
 """What people call places: a typed or spoken phrase resolved to a scenario destination.
 
 Each destination is known by its ``name`` (``l2``, ``meeting_room``), its ``title`` ("Bookshop")
-and its ``aliases`` ("books", "bookstore"); see ``DestinationSpec`` and INTERFACES.md. A
+and its ``aliases`` ("books", "bookstore"); see ``DestinationSpec`` and docs/interfaces.md. A
 :class:`PlaceMatcher` built from the scenario scores a phrase against every one of those words
 with rapidfuzz and returns the best destination and the closest few, so a dialogue can ask
 "did you mean ...?" and the agent can serve "bokshop" as the bookshop.

@@ -1,5 +1,5 @@
 """The planner served as the ``guide/{r}/svp/plan`` queryable: PlanRequest in the query payload,
-PlanResult in the reply, a one-line reply error on bad input (INTERFACES.md).
+PlanResult in the reply, a one-line reply error on bad input (docs/interfaces.md).
 
 Its own worker thread and planner workers, apart from the task's, so a slow or hanging query
 never delays the task in service; a query is validated on the Zenoh thread, so bad input is

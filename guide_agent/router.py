@@ -2,7 +2,7 @@
 
 The robot's agent and sim run as peers on the robot; the dialogue screen, a kiosk in the hall
 and a remote operator are clients of a router (or peers that connect to it) over Wi-Fi. No
-router binary is on PyPI or Debian (FACTS.md): this is zenoh-python in router mode, with its
+router binary is on PyPI or Debian (docs/sources.md): this is zenoh-python in router mode, with its
 listen endpoints and the access-control and TLS configuration of docs/SECURITY.md passed with
 ``--zenoh-config``. Its own connect endpoints (another site's router) are retried for as long
 as it runs, like every session's (guide_agent/transport.py).

@@ -32,7 +32,7 @@ M = TypeVar("M", bound=BaseModel)
 
 @dataclass(frozen=True)
 class ZenohOptions:
-    """The options shared by every Zenoh command (INTERFACES.md)."""
+    """The options shared by every Zenoh command (docs/interfaces.md)."""
 
     listen: Sequence[str] = (DEFAULT_LISTEN,)
     connect: Sequence[str] = ()
@@ -45,7 +45,7 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
     """Peer mode, explicit endpoints, multicast scouting off, unless a config file says otherwise.
 
     Explicit endpoints matter: default endpoints bind every interface and multicast scouting
-    does not find peers on loopback here (FACTS.md).
+    does not find peers on loopback here (docs/sources.md).
     """
     if options.config_file is not None:
         try:

@@ -19,7 +19,7 @@ class Keys:
     def prefix(self) -> str:
         return f"guide/{self.robot}"
 
-    # INTERFACES.md
+    # docs/interfaces.md
     @property
     def dialogue_request(self) -> str:
         return f"{self.prefix}/dialogue/request"

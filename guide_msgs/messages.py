@@ -1,6 +1,6 @@
 """Zenoh message models: defined once here, used by the agent, the sim, the dialogue and tests.
 
-INTERFACES.md fixes the dialogue, perception, task and planner messages; the navigation and
+docs/interfaces.md fixes the dialogue, perception, task and planner messages; the navigation and
 gesture messages below are this project's additions under ``guide/{r}/``. Every payload is JSON
 of one of these models. Numbers must be finite; unknown fields are ignored on input (so newer
 peers can add fields) but never produced.
@@ -54,7 +54,7 @@ class Utterance(Message):
     """agent -> dialogue: what the robot says. ``target`` is where the visitor is asked to go
     (``ask_to_follow`` only), so a simulated visitor knows where to stop. ``route`` (``route``
     acts with directions computed from the building): the path and steps the words say, so a
-    listener or a display can follow them (INTERFACES.md)."""
+    listener or a display can follow them (docs/interfaces.md)."""
 
     request_id: str = _ID
     act: UtteranceAct

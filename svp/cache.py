@@ -16,6 +16,7 @@ one see the same values.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib
 import importlib.util
@@ -93,9 +94,26 @@ def _backend(name: str) -> object:
         ) from None
 
 
+def code_fingerprint(source: str) -> bytes:
+    """What a module computes, without what it says: its syntax tree with docstrings dropped
+    (comments and layout are not in the tree), so editing prose keeps the grids."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()
+
+
 def grid_code_version(backend: str) -> str:
-    """Hash of the source of the modules that compute the grids with ``backend``: changed
-    code never reuses grids an older version built."""
+    """Hash of the code of the modules that compute the grids with ``backend``: changed code
+    never reuses grids an older version built (changed docstrings and comments do)."""
     modules = list(_GRID_MODULES)
     if backend in _LAZY_BACKENDS:
         modules.append(_LAZY_BACKENDS[backend])
@@ -107,7 +125,7 @@ def grid_code_version(backend: str) -> str:
         if origin is None:
             raise RuntimeError(f"cannot find the source of {name}")
         h.update(name.encode())
-        h.update(Path(origin).read_bytes())
+        h.update(code_fingerprint(Path(origin).read_text()))
     return h.hexdigest()[:16]
 
 

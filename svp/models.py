@@ -1,7 +1,7 @@
 """Pydantic models of the planner's boundary: human and robot models, parameters, request, result.
 
 Every quantity carries its unit in its name. Defaults follow the authors' implementation
-(LAAS-HRI/move4d_visibility_plugin, see ``shared/design/FACTS.md``) unless stated otherwise.
+(LAAS-HRI/move4d_visibility_plugin, see docs/sources.md) unless stated otherwise.
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ class PlannerParams(_Strict):
 
     @model_validator(mode="after")
     def _angle_factor_never_constant(self) -> PlannerParams:
-        # a1 + a2 + a3 = pi: equal weights make the angle factor constant (FACTS.md).
+        # a1 + a2 + a3 = pi: equal weights make the angle factor constant (docs/sources.md).
         if self.k_a1 == self.k_a2 == self.k_a3:
             raise ValueError(
                 "k_a1, k_a2 and k_a3 must not all be equal: the angles sum to pi, so the angle "

@@ -1,7 +1,7 @@
 """Visibility by rendering, as the paper does it (§V-C.2): the second visibility backend.
 
 Each face group (the faces held by one set of landmarks: a group landmark such as
-``elevator_door_?`` shares its members' faces, INTERFACES.md) gets a unique colour, every other
+``elevator_door_?`` shares its members' faces, docs/interfaces.md) gets a unique colour, every other
 triangle is drawn as an occluder, and the scene is rendered offscreen (pyrender through EGL,
 Mesa's llvmpipe on the CPU) onto the faces of a cube map: six 90° views, so no view is distorted
 beyond the paper's 90° limit. Each pixel is weighted by its exact solid angle, so a landmark's
@@ -90,7 +90,7 @@ FACE_HALF_DIAGONAL_RAD = math.atan(math.sqrt(2.0))
 
 
 def face_solid_angles_sr(face_px: int) -> np.ndarray:
-    """Exact solid angle of each pixel of a 90° cube-map face (FACTS.md), float64[px, px].
+    """Exact solid angle of each pixel of a 90° cube-map face (docs/sources.md), float64[px, px].
 
     F(x, y) = atan2(x·y, √(1+x²+y²)) integrated over each pixel's rectangle on the plane z = 1;
     the six faces sum to 4π.
@@ -197,7 +197,7 @@ class SceneArrays:
 class SegmentationRenderer:
     """Renders which face group covers each pixel of a perspective view (segmentation colours).
 
-    One node holds every occluder (per-node overhead dominates, FACTS.md) and one node each
+    One node holds every occluder (per-node overhead dominates, docs/sources.md) and one node each
     face group, coloured by group index + 1; :meth:`members` turns a pixel's code into the
     landmarks it counts for (all those holding the group: a group landmark and its members
     share faces). Back faces are drawn too, so a wall occludes from both sides as a ray would.

@@ -1,4 +1,4 @@
-"""Scenario folders (INTERFACES.md): a ``scenario.toml`` beside a mesh with named nodes.
+"""Scenario folders (docs/interfaces.md): a ``scenario.toml`` beside a mesh with named nodes.
 
 The mesh is converted to the scenario frame (z up) once here; everything downstream works in
 that frame. Landmarks are sets of mesh nodes chosen by exact name or fnmatch pattern.
@@ -232,7 +232,7 @@ class Scenario:
 
     @cached_property
     def face_landmarks(self) -> FaceLandmarks:
-        """Which landmarks hold each face of :attr:`mesh` (INTERFACES.md: a face belongs to
+        """Which landmarks hold each face of :attr:`mesh` (docs/interfaces.md: a face belongs to
         every landmark that names its node, so a group and its members all count a hit)."""
         holders: dict[str, list[int]] = {}
         for lm in self.landmarks:

@@ -385,7 +385,7 @@ def max_projected_area(mesh: trimesh.Trimesh, *, directions: int = 1500) -> floa
 
 
 def landmark_reach_m(mesh: trimesh.Trimesh, *, min_score: float) -> float:
-    """Distance beyond which the landmark cannot reach ``min_score`` (FACTS.md)."""
+    """Distance beyond which the landmark cannot reach ``min_score`` (docs/sources.md)."""
     if min_score <= 0.0:
         return math.inf
     return math.sqrt(max_projected_area(mesh) / (min_score * VISIBILITY_UNIT_SR))

@@ -8,7 +8,7 @@ operator) and to ``dialogue/request``, ``dialogue/answer``, ``task/plan``, ``tas
 Holds the tokens ``alive/dialogue`` (the agent watches its dialogue: while the kiosk runs,
 its visitors' tasks go on, whether their pages are open or not) and ``alive/kiosk``.
 
-Delivery (INTERFACES.md): requests and answers go out through AdvancedPublishers and the
+Delivery (docs/interfaces.md): requests and answers go out through AdvancedPublishers and the
 robot's words, phases and results come in through AdvancedSubscribers (guide_agent/delivery.py;
 live only: no history from before the kiosk started), so a link that drops for a few seconds
 loses none of them; what only the operator sees comes through plain subscribers.

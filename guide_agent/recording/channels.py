@@ -1,4 +1,4 @@
-"""What a recording holds, on which channel and with which schema (INTERFACES.md, "Recording").
+"""What a recording holds, on which channel and with which schema (docs/interfaces.md, "Recording").
 
 Every Zenoh message is recorded on a channel named after its key, as the JSON it came in, with
 its pydantic model's JSON Schema (schema name ``guide_msgs.<Model>``). Beside them, Foxglove's

@@ -1,4 +1,4 @@
-"""The recorder of ``guide-agent run --record DIR``: one MCAP file per task (INTERFACES.md,
+"""The recorder of ``guide-agent run --record DIR``: one MCAP file per task (docs/interfaces.md,
 "Recording"), written with foxglove-sdk, so that an engineer can replay what went wrong.
 
 It listens on the agent's own session with its own subscriber on ``guide/{r}/**``; the Zenoh

@@ -9,7 +9,7 @@ line and a dropped message, never a stopped bridge.
 
 Zenoh in: nav/goal, nav/cancel, gesture/point, gesture/cancel, dialogue/say, dialogue/request,
 task/status, task/plan. Zenoh out: nav/state, gesture/state, perception/human/{visitor}.
-ROS 2 (INTERFACES.md, "ROS 2"): out goal_pose, point_at, speech, svp/markers, svp/route and
+ROS 2 (docs/interfaces.md, "ROS 2"): out goal_pose, point_at, speech, svp/markers, svp/route and
 the cancel_goal service; in amcl_pose, visitor_pose, navigate_to_pose/_action/status.
 """
 

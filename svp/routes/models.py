@@ -1,4 +1,4 @@
-"""The route a visitor is told (INTERFACES.md, the ``route`` of a ``route`` utterance)."""
+"""The route a visitor is told (docs/interfaces.md, the ``route`` of a ``route`` utterance)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """A robot on Wi-Fi loses nothing: the dialogue is a client of a Zenoh router that dies and comes
-back, the agent and the sim are peers on the robot (INTERFACES.md, "Delivery").
+back, the agent and the sim are peers on the robot (docs/interfaces.md, "Delivery").
 
 All on loopback, with real sessions: the router is zenoh-python in router mode, closed and
 opened again on the same port. The oracles are what each side saw: a recorder on the robot's

@@ -3,7 +3,7 @@ driven by playwright) on the pages, the real agent and simulated world in this p
 scale 20, every party on its own Zenoh session on loopback, in the test hall with named shops
 (the bookshop, seen from the desk; the elevators, where the visitor must be guided).
 
-What the page shows is read through the accessible names INTERFACES.md fixes (a text box
+What the page shows is read through the accessible names docs/interfaces.md fixes (a text box
 labelled Destination, the Ask button, the robot's words in the ``log``, the answer buttons,
 the outcome in the ``status``); what the agent did is read independently, by the recorder's
 own subscriber on ``guide/{r}/**``. Screenshots of both pages go to the test's tmp dir.

@@ -214,7 +214,7 @@ def test_changed_grid_code_rebuilds(
     tmp_path: Path, counting: CountingBackend, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Grids an older version of the ray caster built are not reused: the key holds a hash of
-    the source of every module that computes them."""
+    the code of every module that computes them."""
     from svp import cache
 
     scenario = load_scenario(small_scene(tmp_path))
@@ -226,7 +226,7 @@ def test_changed_grid_code_rebuilds(
     # the same source gives the same version; an edited module a new one
     assert cache.grid_code_version("ray") == real
     edited = tmp_path / "raycast_edited.py"
-    edited.write_bytes(Path(sys.modules["svp.raycast"].__file__ or "").read_bytes() + b"\n# x\n")
+    edited.write_bytes(Path(sys.modules["svp.raycast"].__file__ or "").read_bytes() + b"\n_EDITED = 1\n")
     original_find_spec = cache.importlib.util.find_spec
 
     def find_spec(name: str, *args: Any) -> Any:
@@ -258,3 +258,22 @@ def test_render_settings_are_part_of_the_key(
     )
     assert changed != key
     assert cache.backend_settings("ray") == {}
+
+
+def test_the_code_version_changes_with_the_code_not_with_its_prose() -> None:
+    """Editing a docstring or a comment of a grid module keeps every cached grid; changing
+    what it computes does not."""
+    from svp.cache import code_fingerprint
+
+    source = (
+        '"""Module prose."""\n'
+        "def score(d):\n"
+        '    """How well it is seen."""\n'
+        "    return 1.0 / d  # inverse\n"
+    )
+    reworded = source.replace("Module prose.", "Other words.").replace("# inverse", "# 1/d")
+    relaid = source.replace("1.0 / d", "1.0/d")
+    changed = source.replace("1.0 / d", "1.0 / (d * d)")
+    assert code_fingerprint(reworded) == code_fingerprint(source)
+    assert code_fingerprint(relaid) == code_fingerprint(source)
+    assert code_fingerprint(changed) != code_fingerprint(source)

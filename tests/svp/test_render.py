@@ -365,7 +365,7 @@ def _shared_panels_scene(tmp_path: Path) -> Path:
 def test_a_face_shared_by_several_landmarks_counts_for_each(
     tmp_path: Path, face_px: int, refine_below_px: int, rel: float
 ) -> None:
-    """INTERFACES.md: a pixel on a face of several landmarks counts for every one of them. A
+    """docs/interfaces.md: a pixel on a face of several landmarks counts for every one of them. A
     group landmark measures the sum of its members, and each member its exact rectangle (with
     one owner per face, the members read 0: the last landmark took the faces)."""
     scenario = load_scenario(_shared_panels_scene(tmp_path))
