@@ -127,8 +127,8 @@ class Wait(TaskBehaviour):
 class DecideGuiding(TaskBehaviour):
     """Lock, the moment a plan arrives, whether the visitor must walk to it: the plan guides
     (``plan.guiding``) and the visitor stands at least ``ask_to_move_m`` from their placement
-    (docs/sources.md: 0.5 m). Written once as ``guiding``, so what follows (guide, or only reposition
-    the robot) never changes its mind because the visitor moved meanwhile: a guiding move
+    (docs/sources.md: 0.5 m). Written once as ``guiding``, so what follows (guide, or only
+    reposition the robot) never changes its mind because the visitor moved meanwhile: a guiding move
     that aborts after the visitor arrived fails, it is not silently retried as a reposition."""
 
     READS = ("plan", "visitor")

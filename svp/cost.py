@@ -3,12 +3,12 @@
 c(l, X) = ((T_Guide + T_Indic)(K_v + K_g) + T_Destination K_v + T_Return K_g
            + K_vis V(l, X) + P_guiding + 1) x (a1 K_a1 + a2 K_a2 + a3 K_a3)
 
-Reading of the paper kept here (docs/sources.md): V(l, X) = max(0, v_desired - v(l, p_v)) penalises a
-landmark the visitor sees less well than *desired* (above the constraint's threshold); K_v is
-scaled by (0.5 + urgency) wherever it weighs a duration; T_Indic is the route's duration plus
-k_complexity_s per route step; the guiding penalty is added when the visitor must walk at least
-guiding_threshold_m; every K_ai is > 0 so the angle factor never vanishes.
-"""
+Reading of the paper kept here (docs/sources.md): V(l, X) = max(0, v_desired - v(l, p_v))
+penalises a landmark the visitor sees less well than *desired* (above the constraint's
+threshold); K_v is scaled by (0.5 + urgency) wherever it weighs a duration; T_Indic is the
+route's duration plus k_complexity_s per route step; the guiding penalty is added when the
+visitor must walk at least guiding_threshold_m; every K_ai is > 0 so the angle factor never
+vanishes. """
 
 from __future__ import annotations
 

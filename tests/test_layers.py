@@ -123,8 +123,42 @@ def test_the_messages_import_with_pydantic_alone() -> None:
         "    sys.modules[m] = None\n"
         "from guide_msgs.keys import Keys\n"
         "from guide_msgs.messages import TaskPlan, TaskResult, Utterance\n"
-        "r = TaskResult.model_validate_json(b'{\"request_id\": \"r1\", \"outcome\": \"failed\"}')\n"
+        'r = TaskResult.model_validate_json(b\'{"request_id": "r1", "outcome": "failed"}\')\n'
         "assert r.outcome == 'failed' and Keys('g').task_result == 'guide/g/task/result'\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_no_file_points_outside_the_repository() -> None:
+    """A clone is all a reader has: no path into the workspace around it, no document that
+    only lives there."""
+    import subprocess
+
+    outside = ["../" + "shared", "shared/" + "design", "shared/" + "paper", "INTERFACES" + ".md"]
+    outside += ["FACTS" + ".md"]
+    files = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    found = []
+    for name in files:
+        path = ROOT / name
+        if path.suffix not in {".py", ".md", ".toml", ".txt", ".sh", ".json", ".html", ".js"}:
+            continue
+        if not path.is_file():
+            continue
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            found += [f"{name}:{n}: {word}" for word in outside if word in line]
+    assert found == []
+
+
+def test_the_generated_reference_matches_the_models() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "make_reference.py"), "--check"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr

@@ -1,5 +1,5 @@
-"""Recording (docs/interfaces.md, "Recording"): a real task (agent, sim and scripted dialogue in this
-process over Zenoh on loopback, time x20) recorded with ``guide_agent.recording``, then read
+"""Recording (docs/interfaces.md, "Recording"): a real task (agent, sim and scripted dialogue
+in this process over Zenoh on loopback, time x20) recorded with ``guide_agent.recording``, then read
 back with the ``mcap`` package's reader (protobuf channels decoded by mcap-protobuf-support),
 never with the recorder's own code. The oracles are independent of the recorder: what the
 dialogue heard (its transcript), the result it got, where the sim says the robot is, the

@@ -226,7 +226,9 @@ def test_changed_grid_code_rebuilds(
     # the same source gives the same version; an edited module a new one
     assert cache.grid_code_version("ray") == real
     edited = tmp_path / "raycast_edited.py"
-    edited.write_bytes(Path(sys.modules["svp.raycast"].__file__ or "").read_bytes() + b"\n_EDITED = 1\n")
+    edited.write_bytes(
+        Path(sys.modules["svp.raycast"].__file__ or "").read_bytes() + b"\n_EDITED = 1\n"
+    )
     original_find_spec = cache.importlib.util.find_spec
 
     def find_spec(name: str, *args: Any) -> Any:
