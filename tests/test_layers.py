@@ -162,3 +162,15 @@ def test_the_generated_reference_matches_the_models() -> None:
         text=True,
     )
     assert proc.returncode == 0, proc.stderr
+
+
+def test_the_readme_is_a_front_door() -> None:
+    """At most 200 lines: what it is, the two commands, the command table, the layout, and
+    links into docs/, each of which exists."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    linked = set(re.findall(r"\]\((docs/[^)#]+)\)", text))
+    assert linked, "the README links into docs/"
+    assert [p for p in sorted(linked) if not (ROOT / p).exists()] == []

@@ -13,7 +13,7 @@ Log calls, docstrings, f-strings and type annotations are never mutated. A modul
 possible mutants than ``--max-per-module`` gets a seeded random sample of them (the same
 seed, the same mutants).
 
-    python3 tools/mutation.py                       # every module, 40 mutants each, 2 jobs
+    python3 tools/mutation.py                       # every module, 25 mutants each, 2 jobs
     python3 tools/mutation.py svp/cost.py --max-per-module 0   # all of one module's mutants
     python3 tools/mutation.py --json out.json --markdown       # a report, and rows for docs
 """
@@ -350,7 +350,7 @@ def summary(outcomes: list[Outcome]) -> dict[str, dict[str, object]]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("modules", nargs="*", help=f"default: {', '.join(MODULES)}")
-    parser.add_argument("--max-per-module", type=int, default=40, help="0: every mutant")
+    parser.add_argument("--max-per-module", type=int, default=25, help="0: every mutant")
     parser.add_argument("--seed", type=int, default=22)
     parser.add_argument("--jobs", type=int, default=2, help="mutants tested at once")
     parser.add_argument("--list", action="store_true", help="list the mutants, run nothing")

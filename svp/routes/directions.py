@@ -10,7 +10,7 @@ counting ("the second corridor on your left"), else by the distance to it. The p
 landmark anchors the first step ("walk towards this sign"); the destination's landmark says on
 which hand the visitor arrives and, when others of its side come first, the ordinal ("the
 second on your left"). At most ``MAX_STEPS`` steps and ``MAX_WORDS`` words: a longer way is
-told up to a decision point where the visitor asks again (docs/DIRECTIONS.md says why).
+told up to a decision point where the visitor asks again (docs/directions.md says why).
 """
 
 from __future__ import annotations
