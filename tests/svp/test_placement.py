@@ -1,0 +1,60 @@
+"""The placement's small helpers, by hand: which cells a request can use, how the robot faces
+the visitor and the landmark, and how a plan is written in the log."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from svp.models import GuideModel, LandmarkRequest, PlannerParams, PlanRequest, Point2, Pose2
+from svp.placement import bisector_yaw, cells_in_play, fmt
+
+
+def test_the_robot_faces_halfway_between_the_visitor_and_the_landmark() -> None:
+    g = np.array([0.0, 0.0])
+    # unequal distances: the bisector of the directions, not of the vectors
+    assert bisector_yaw(g, np.array([2.0, 0.0]), np.array([0.0, 1.0])) == pytest.approx(
+        math.pi / 4
+    )
+    # seen from elsewhere: the same angle, turned with the scene
+    yaw = bisector_yaw(np.array([1.0, 1.0]), np.array([1.0, 4.0]), np.array([-2.0, 1.0]))
+    assert yaw == pytest.approx(3 * math.pi / 4)
+    # visitor and landmark on opposite sides: the robot faces sideways, both at its edges
+    opposite = bisector_yaw(g, np.array([1.0, 0.0]), np.array([-3.0, 0.0]))
+    assert math.cos(opposite) == pytest.approx(0.0, abs=1e-9)
+    # on top of one of them: it faces the other
+    assert bisector_yaw(g, np.array([0.0, 0.0]), np.array([0.0, 2.0])) == pytest.approx(
+        math.pi / 2
+    )
+
+
+def test_the_visitor_may_stand_anywhere_within_the_ring_of_a_guide_cell() -> None:
+    """One guide cell in an open 0.1 m grid; D_I 1 m, 50 % tolerance: the visitor's cells are
+    those within 1.5 m of it, counted here cell by cell."""
+    free = np.ones((41, 41), dtype=bool)
+    d = np.zeros_like(free, dtype=float)
+    d_base = np.full(free.shape, np.inf)
+    d_base[20, 20] = 0.0  # only the centre is within the robot's range of its base
+    nav = SimpleNamespace(free=free, resolution_m=0.1)
+    request = PlanRequest(
+        guide=Point2(x=0.0, y=0.0),
+        visitor=Point2(x=0.0, y=0.0),
+        destination=Point2(x=1.0, y=1.0),
+        landmarks=[LandmarkRequest(name="l")],
+        guide_model=GuideModel(max_range_m=1.0),
+        params=PlannerParams(interaction_distance_m=1.0, interaction_tolerance=0.5),
+    )
+    cells = cells_in_play(request, nav, d_guide=d, d_base=d_base, d_visitor=d)
+    assert np.flatnonzero(cells["guide"]).tolist() == [20 * 41 + 20]
+    iy, ix = np.mgrid[0:41, 0:41]
+    within = np.hypot(iy - 20, ix - 20) * 0.1 <= 1.5 + 1e-9
+    assert np.array_equal(cells["visitor"], within)
+    assert cells["visitor"][20, 35] and not cells["visitor"][20, 36]  # 1.5 m in, 1.6 m out
+
+
+def test_a_plan_in_the_log_reads_as_coordinates() -> None:
+    assert fmt(None) == "-"
+    assert fmt(Pose2(x=1.234, y=-5.0, yaw=1.0)) == "(1.23, -5.00)"
