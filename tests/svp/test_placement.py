@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from svp.models import GuideModel, LandmarkRequest, PlannerParams, PlanRequest, Point2, Pose2
-from svp.placement import bisector_yaw, cells_in_play, fmt
+from svp.placement import bisector_yaw, cell_index, cells_in_play, fmt
 
 
 def test_the_robot_faces_halfway_between_the_visitor_and_the_landmark() -> None:
@@ -29,6 +29,20 @@ def test_the_robot_faces_halfway_between_the_visitor_and_the_landmark() -> None:
     assert bisector_yaw(g, np.array([0.0, 0.0]), np.array([0.0, 2.0])) == pytest.approx(
         math.pi / 2
     )
+    assert bisector_yaw(g, np.array([0.0, -3.0]), np.array([0.0, 0.0])) == pytest.approx(
+        -math.pi / 2
+    )
+
+
+def test_a_point_falls_in_the_cell_whose_centre_is_nearest() -> None:
+    """Cell (iy, ix) is centred on origin + (ix, iy) r; points off the grid clip to its edge."""
+    p = SimpleNamespace(shape=(3, 4), origin_xy=(10.0, 20.0), resolution_m=0.5)
+    at = lambda x, y: cell_index(p, np.array([x, y]))  # noqa: E731
+    assert at(10.0, 20.0) == 0
+    assert at(10.5, 20.0) == 1 and at(10.0, 20.5) == 4
+    assert at(10.74, 20.0) == 1 and at(10.76, 20.0) == 2  # the boundary is halfway
+    assert at(11.5, 21.0) == 2 * 4 + 3  # the last cell
+    assert at(99.0, 99.0) == 2 * 4 + 3 and at(-99.0, -99.0) == 0  # clipped, not wrapped
 
 
 def test_the_visitor_may_stand_anywhere_within_the_ring_of_a_guide_cell() -> None:
@@ -53,6 +67,23 @@ def test_the_visitor_may_stand_anywhere_within_the_ring_of_a_guide_cell() -> Non
     within = np.hypot(iy - 20, ix - 20) * 0.1 <= 1.5 + 1e-9
     assert np.array_equal(cells["visitor"], within)
     assert cells["visitor"][20, 35] and not cells["visitor"][20, 36]  # 1.5 m in, 1.6 m out
+
+
+def test_a_robot_that_may_not_move_can_still_stand_where_it_is() -> None:
+    """max_range_m 0: no path is shorter than 0, yet its base cell itself is in play."""
+    free = np.ones((5, 5), dtype=bool)
+    d_base = np.hypot(*np.mgrid[-2:3, -2:3]) * 0.4
+    nav = SimpleNamespace(free=free, resolution_m=0.4)
+    request = PlanRequest(
+        guide=Point2(x=0.0, y=0.0),
+        visitor=Point2(x=0.0, y=0.0),
+        destination=Point2(x=1.0, y=1.0),
+        landmarks=[LandmarkRequest(name="l")],
+        guide_model=GuideModel(max_range_m=0.0),
+    )
+    zero = np.zeros_like(d_base)
+    cells = cells_in_play(request, nav, d_guide=zero, d_base=d_base, d_visitor=zero)
+    assert np.flatnonzero(cells["guide"]).tolist() == [2 * 5 + 2]
 
 
 def test_a_plan_in_the_log_reads_as_coordinates() -> None:
