@@ -20,8 +20,8 @@ from typing import Any
 from mcap.reader import make_reader
 from pydantic_core import from_json
 
-from guide_agent.demo import Timeline
 from guide_agent.recording.channels import suffix_of
+from guide_agent.timeline import Timeline
 from guide_msgs.keys import Keys
 
 
