@@ -174,3 +174,22 @@ def test_the_readme_is_a_front_door() -> None:
     linked = set(re.findall(r"\]\((docs/[^)#]+)\)", text))
     assert linked, "the README links into docs/"
     assert [p for p in sorted(linked) if not (ROOT / p).exists()] == []
+
+
+def test_the_command_imports_only_the_subcommand_it_runs() -> None:
+    """``guide-agent --help`` loads no planner, and the sim's options load no kiosk."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from guide_agent.cli import build_parser\n"
+        "build_parser(None)\n"
+        "assert not any(m.startswith(('svp.', 'guide_agent.kiosk')) for m in sys.modules), "
+        "sorted(m for m in sys.modules if m.startswith(('svp.', 'guide_agent.')))\n"
+        "build_parser('sim')\n"
+        "assert 'guide_agent.sim.command' in sys.modules\n"
+        "assert not any(m.startswith('guide_agent.kiosk') for m in sys.modules)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
