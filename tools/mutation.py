@@ -57,6 +57,7 @@ MODULES: dict[str, list[str]] = {  # quickest first: with -x a killed mutant end
         "tests/svp/test_planner.py",
     ],
     "svp/measure.py": [
+        "tests/svp/test_measure.py",
         "tests/svp/test_bodies.py",
         "tests/svp/test_acceptable_placements.py",
         "tests/svp/test_planner.py",

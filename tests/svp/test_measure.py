@@ -1,0 +1,73 @@
+"""The plan-time re-measurement on its own: where a body may stand, against walls placed by
+hand, and the off-grid eye-height layers it keeps, counted by the rays it casts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from svp.measure import Remeasurer
+from svp.scenario import load_scenario
+from tests.svp.scenes import box, floor_box, make_scene, sign
+
+
+@pytest.fixture
+def room(tmp_path: Path) -> Remeasurer:
+    """A floor raised to z = 2 m (a first floor), a wall at x = 3, a 0.3 m bench at y = 3."""
+    root = make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(0.0, 0.0, 6.0, 6.0, top_z=2.0),
+            box("Wall", (3.0, 0.0, 2.0), (3.1, 6.0, 4.5)),
+            box("Bench", (0.0, 3.0, 2.0), (2.0, 3.4, 2.3)),
+            sign("Sign", center=(5.9, 1.0, 3.5), size=(0.05, 1.0, 0.6)),
+        ],
+        landmarks={"sign": ["Sign"]},
+        floor_z=2.0,
+    )
+    return Remeasurer(load_scenario(root), min_score=0.05)
+
+
+def test_a_body_may_stand_only_where_it_touches_nothing(room: Remeasurer) -> None:
+    spots = np.array(
+        [
+            [1.5, 1.5],  # the middle of the floor
+            [2.85, 1.5],  # 0.15 m from the wall: a 0.25 m body touches it
+            [2.70, 1.5],  # 0.30 m from it: clear
+            [1.0, 2.85],  # 0.15 m from the low bench: touches it below the knees
+            [1.0, 2.70],
+        ]
+    )
+    clear = room.spots_clear(xy=spots, radius_m=0.25, floor_z=2.0, top_m=1.8)
+    assert clear.tolist() == [True, False, True, False, True]
+
+
+def test_an_off_grid_eye_height_is_measured_once_per_cell(
+    room: Remeasurer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cast: list[int] = []
+    scores = room.scores
+
+    def counting(**kw: object) -> np.ndarray:
+        eyes = kw["eyes"]
+        assert isinstance(eyes, np.ndarray)
+        cast.append(len(eyes))
+        return scores(**kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(room, "scores", counting)
+    iy, ix = np.mgrid[0:15, 0:15]
+    centres = np.stack([ix * 0.4, iy * 0.4], axis=-1).astype(float)
+    needed = np.zeros((15, 15), dtype=bool)
+    needed[2:4, 2:5] = True  # six cells west of the wall
+    kw = {"landmark": 0, "eye_height_m": 1.3, "centres_xy": centres, "floor_z": 2.0}
+    first = room.layer(needed=needed, resolution_m=0.4, rays=256, **kw)  # type: ignore[arg-type]
+    assert sum(cast) == 6
+    again = room.layer(needed=needed, resolution_m=0.4, rays=256, **kw)  # type: ignore[arg-type]
+    assert sum(cast) == 6  # nothing new to measure
+    assert np.array_equal(first, again)
+    more = needed.copy()
+    more[5, 5] = True
+    room.layer(needed=more, resolution_m=0.4, rays=256, **kw)  # type: ignore[arg-type]
+    assert sum(cast) == 7  # only the cell it adds
