@@ -15,13 +15,15 @@ from tests.svp.scenes import box, floor_box, make_scene, sign
 
 @pytest.fixture
 def room(tmp_path: Path) -> Remeasurer:
-    """A floor raised to z = 2 m (a first floor), a wall at x = 3, a 0.3 m bench at y = 3."""
+    """A floor raised to z = 2 m (a first floor), a wall at x = 3, a 0.3 m bench at y = 3 and
+    a thin pole east of the wall."""
     root = make_scene(
         tmp_path,
         boxes=[
             floor_box(0.0, 0.0, 6.0, 6.0, top_z=2.0),
             box("Wall", (3.0, 0.0, 2.0), (3.1, 6.0, 4.5)),
             box("Bench", (0.0, 3.0, 2.0), (2.0, 3.4, 2.3)),
+            box("Pole", (4.12, 4.12, 2.0), (4.16, 4.16, 3.5)),  # 4 cm wide, north-east
             sign("Sign", center=(5.9, 1.0, 3.5), size=(0.05, 1.0, 0.6)),
         ],
         landmarks={"sign": ["Sign"]},
@@ -38,10 +40,11 @@ def test_a_body_may_stand_only_where_it_touches_nothing(room: Remeasurer) -> Non
             [2.70, 1.5],  # 0.30 m from it: clear
             [1.0, 2.85],  # 0.15 m from the low bench: touches it below the knees
             [1.0, 2.70],
+            [4.0, 4.0],  # the thin pole 0.2 m away, exactly north-east: one ray finds it
         ]
     )
     clear = room.spots_clear(xy=spots, radius_m=0.25, floor_z=2.0, top_m=1.8)
-    assert clear.tolist() == [True, False, True, False, True]
+    assert clear.tolist() == [True, False, True, False, True, False]
 
 
 def test_an_off_grid_eye_height_is_measured_once_per_cell(
