@@ -374,3 +374,70 @@ def test_no_solution_names_the_constraint_that_bound(
     assert counted in reason
     others = {"by guide visibility", "by visitor visibility", "by pointing elevation", "by time"}
     assert not any(o in reason for o in others - {counted})
+
+
+def test_the_chosen_states_terms_hold_the_routes_own_duration_and_steps() -> None:
+    """T_Indic is the route's duration (8 s) plus k_complexity_s per step (3 steps), and the
+    reported cost is eq. (1) of those terms: a search's answer re-evaluated term by term."""
+    free = room()
+    ny, nx = free.shape
+    p = make_problem(
+        free=free,
+        guide_score=np.full((1, ny, nx), 2.0),
+        landmark_center=np.array([[3.0, 6.0, 2.0]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+        durations_s=[8.0],
+        complexities=[3],
+    )
+    ev = evaluate(p)
+    out = exhaustive(ev)
+    assert out.state is not None and out.entry is not None
+    terms = ev.terms(out.state, out.entry)
+    assert float(terms.t_indic_s[0]) == pytest.approx(8.0)
+    assert float(terms.t_complexity_s[0]) == pytest.approx(3 * p.params.k_complexity_s)
+    assert float(terms.cost[0]) == pytest.approx(out.cost)
+
+
+def test_a_robot_that_cannot_move_turns_the_visitor_round_it() -> None:
+    """Range 0: one guide cell, so every other direction of the visitor is reached only by
+    stepping round the guide; the propagation still finds the exhaustive optimum, which is
+    not the direction it starts from (the landmark is behind the visitor's start)."""
+    free = room()
+    ny, nx = free.shape
+    p = make_problem(
+        free=free,
+        guide_score=np.full((1, ny, nx), 2.0),
+        landmark_center=np.array([[1.0, 0.5, 2.0]]),
+        guide_start=(4, 4),
+        visitor_start=(6, 6),
+        destination=(10, 12),
+        guide_model=GuideModel(max_range_m=0.0),
+    )
+    ev = evaluate(p)
+    best, plain = exhaustive(ev), propagation(ev)
+    assert best.state is not None and plain.state == best.state
+    assert plain.cost == pytest.approx(best.cost)
+    assert len({int(c) for c in ev.guide_cell}) == 1
+
+
+def test_the_visitor_visibility_hint_names_the_best_landmark_even_the_first() -> None:
+    """Only the visitor's threshold rules states out: the hint gives the best visitor score
+    and its landmark (index 0 here), and says nothing of the robot's, which was met."""
+    free = room()
+    ny, nx = free.shape
+    p = make_problem(
+        free=free,
+        guide_score=np.full((1, ny, nx), 0.6),
+        landmark_center=np.array([[3.0, 6.0, 2.0]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+        visitor_model=VisitorModel(acuity=0.8),
+    )
+    ev = evaluate(p)
+    assert exhaustive(ev).state is None
+    reason = ev.reason()
+    assert "best visitor score 0.48 (need 0.50) for lm0" in reason  # 0.6 seen x acuity 0.8
+    assert "best guide score" not in reason
