@@ -190,3 +190,24 @@ def test_words_at_the_edge_of_the_threshold_are_decided_as_a_person_would(
     dropped, is (80). A threshold of 65 sends the visitor asking for the bank to the bakery;
     one of 85 no longer forgives the typo."""
     assert matcher.match(words).destination == expected
+
+
+def test_a_phrase_equal_to_a_title_is_not_ambiguous_with_a_longer_one() -> None:
+    """ "shoe shop" is one destination's title and all of another's words: the equal one wins
+    (the other scores 99, capped below an exact 100)."""
+    places = PlaceMatcher([_dest("c2", "Shoe shop"), _dest("c9", "Shoe shop annex")])
+    match = places.match("the shoe shop")
+    assert (match.destination, match.ambiguous) == ("c2", False)
+    assert places.match("shoe shop annex").destination == "c9"
+
+
+def test_scores_at_their_edges() -> None:
+    from guide_agent.places import MIN_PREFIX_CHARS, PREFIX_WEIGHT, score
+
+    assert score("", "cafe") == 0.0 and score("cafe", "") == 0.0
+    assert score("cafe", "cafe") == 100.0
+    assert score("cafe", "cafes") <= 99.0  # only an equal phrase scores 100
+    # three letters are enough to match the start of a longer word, two are not
+    assert MIN_PREFIX_CHARS == 3
+    assert score("caf", "cafeteria") == pytest.approx(100.0 * PREFIX_WEIGHT)
+    assert score("ca", "cafeteria") < 100.0 * PREFIX_WEIGHT
