@@ -109,3 +109,12 @@ def test_a_route_key_opens_its_route_only(client: Client) -> None:
     assert client.post("/route/kiosk-1-abcd", params={"key": key}).status_code == 401
     # the key is not the token: it opens nothing as one
     assert client.get("/", params={"token": key}).status_code == 401
+
+
+def test_a_token_of_exactly_the_minimum_length_is_taken_one_shorter_is_not() -> None:
+    from guide_agent.kiosk.auth import MIN_TOKEN_CHARS, read_token
+
+    assert read_token("k" * MIN_TOKEN_CHARS, None) == "k" * MIN_TOKEN_CHARS
+    with pytest.raises(ValueError, match=f"at least {MIN_TOKEN_CHARS}"):
+        read_token("k" * (MIN_TOKEN_CHARS - 1), None)
+    assert MIN_TOKEN_CHARS == 16  # the documented minimum (docs/kiosk.md)
