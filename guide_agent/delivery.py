@@ -34,14 +34,13 @@ class DeliveryConfig:
     """How much is kept and how fast misses are seen (defaults above, documented in
     docs/RELIABILITY.md). ``history``: a subscriber asks the publishers it finds for what they
     published before it came (off for a listener that must only react to what happens from now
-    on, e.g. the simulated world; missed samples are still recovered); ``history_max_age_s``:
-    history older than this is not replayed (None: all the cache holds)."""
+    on, e.g. the simulated world; missed samples are still recovered). There is no age limit
+    on history: peers do not timestamp their samples, so zenoh-ext could not apply one."""
 
     cache_samples: int = CACHE_SAMPLES
     heartbeat_s: float = HEARTBEAT_S
     history: bool = True
     history_samples: int = HISTORY_SAMPLES
-    history_max_age_s: float | None = None
 
 
 #: Live samples and recovery of missed ones, no history from before the subscription.
@@ -75,13 +74,7 @@ def reliable_publisher(
 def _history(config: DeliveryConfig) -> zx.HistoryConfig | None:
     if not config.history:
         return None
-    if config.history_max_age_s is None:
-        return zx.HistoryConfig(detect_late_publishers=True, max_samples=config.history_samples)
-    return zx.HistoryConfig(
-        detect_late_publishers=True,
-        max_samples=config.history_samples,
-        max_age=config.history_max_age_s,
-    )
+    return zx.HistoryConfig(detect_late_publishers=True, max_samples=config.history_samples)
 
 
 def reliable_subscriber(

@@ -75,7 +75,7 @@ MODULES: dict[str, list[str]] = {  # quickest first: with -x a killed mutant end
     "guide_agent/delivery.py": [
         "tests/guide_agent/test_delivery.py",
         "-k",
-        "outage_is_recovered or twice or late",
+        "outage_is_recovered or twice or connects_after or live_only",
     ],
     "svp/routes/words.py": ["tests/svp/test_route_words.py", "tests/scenarios/test_directions.py"],
     "svp/routes/directions.py": [

@@ -562,3 +562,41 @@ def test_every_sample_put_during_an_outage_is_recovered_once_in_order(
         for s in reversed(sessions):
             s.close()
         hub.close()
+
+
+def test_history_reaches_a_late_subscriber_unless_it_is_live_only() -> None:
+    """Three samples put, then two subscribers come later: the default one gets them from the
+    publisher's cache, a live-only one does not; both get what comes next (the ordered
+    sentinel that ends the wait)."""
+    key = f"guide/late{uuid.uuid4().hex[:6]}/task/result"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    robot = open_session(ZenohOptions(listen=(endpoint,)))
+    screen = open_session(ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(endpoint,)))
+    got: dict[str, list[int]] = {"all": [], "live": []}
+    lock = threading.Lock()
+
+    def into(name: str) -> Callable[[zenoh.Sample], None]:
+        def on_sample(sample: zenoh.Sample) -> None:
+            with lock:
+                got[name].append(int(sample.payload.to_bytes()))
+
+        return on_sample
+
+    pub = reliable_publisher(robot, key)
+    subs: list[Any] = []
+    try:
+        for i in (0, 1, 2):
+            pub.put(str(i).encode())
+        configs = {"all": DEFAULT_DELIVERY, "live": LIVE_ONLY}
+        subs = [reliable_subscriber(screen, key, into(n), config=c) for n, c in configs.items()]
+        assert wait_until(lambda: len(got["all"]) == 3, guard_s=10.0), got
+        pub.put(b"3")
+        assert wait_until(lambda: all(3 in v for v in got.values()), guard_s=10.0), got
+        with lock:
+            assert got == {"all": [0, 1, 2, 3], "live": [3]}
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        pub.undeclare()
+        screen.close()
+        robot.close()
