@@ -106,3 +106,42 @@ def test_an_untitled_landmark_is_left_out_of_the_words() -> None:
     text = _said([start, passed], {}, destination="the lockers")
     assert text == "Walk straight ahead. The lockers are the third on your left."
     assert "e02" not in text
+
+
+def test_distances_are_said_rounded_as_people_say_them() -> None:
+    """Whole metres under 10 (never "0 metres"), then to the nearest 5."""
+    w = default_wording()
+    said = [w.distance(m) for m in (None, 0.4, 1.4, 1.6, 7.6, 9.4, 12.4, 23.0, 38.0)]
+    assert said == [
+        "1 metre",
+        "1 metre",
+        "1 metre",
+        "2 metres",
+        "8 metres",
+        "9 metres",
+        "10 metres",
+        "25 metres",
+        "40 metres",
+    ]
+
+
+def test_pointing_at_a_landmark_with_no_name_says_none() -> None:
+    w = default_wording()
+    assert w.look(None) == w.look("") == "Look over there."
+    assert w.check_seen(None) == "Do you see it?"
+    assert w.look("Bookshop sign") == "Look over there: the Bookshop sign."
+    assert w.check_seen("Bookshop sign") == "Do you see the Bookshop sign?"
+
+
+def test_how_sharp_a_turn_is_said() -> None:
+    from svp.routes.words import SHARP_TURN_DEG, SLIGHT_TURN_DEG, _how
+
+    assert (SLIGHT_TURN_DEG, SHARP_TURN_DEG) == (60.0, 135.0)
+    assert [_how(d) for d in (None, 59.9, 60.0, 90.0, 135.0, 150.0)] == [
+        "normal",  # a turn of unknown angle is a plain turn
+        "slight",
+        "normal",
+        "normal",
+        "normal",
+        "sharp",
+    ]
