@@ -118,3 +118,14 @@ def test_a_token_of_exactly_the_minimum_length_is_taken_one_shorter_is_not() -> 
     with pytest.raises(ValueError, match=f"at least {MIN_TOKEN_CHARS}"):
         read_token("k" * (MIN_TOKEN_CHARS - 1), None)
     assert MIN_TOKEN_CHARS == 16  # the documented minimum (docs/kiosk.md)
+
+
+def test_only_a_token_in_the_address_is_kept_as_a_cookie(client: Client) -> None:
+    """The kiosk's browser opens ``/?token=...`` once and keeps it (HttpOnly, same site);
+    a program that sends a header each time gets no cookie it did not ask for."""
+    opened = client.get("/", params={"token": TOKEN})
+    cookie = opened.headers.get("set-cookie", "")
+    assert cookie.startswith(f"{COOKIE}={TOKEN};") and "HttpOnly" in cookie
+    assert "SameSite=Strict" in cookie
+    for headers in ({"Authorization": f"Bearer {TOKEN}"}, {"X-Kiosk-Token": TOKEN}):
+        assert "set-cookie" not in client.get("/", headers=headers).headers

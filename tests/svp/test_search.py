@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -441,3 +442,29 @@ def test_the_visitor_visibility_hint_names_the_best_landmark_even_the_first() ->
     reason = ev.reason()
     assert "best visitor score 0.48 (need 0.50) for lm0" in reason  # 0.6 seen x acuity 0.8
     assert "best guide score" not in reason
+
+
+def test_a_floor_raised_with_everything_on_it_costs_the_same() -> None:
+    """The same room and landmark, 2 m higher (a first floor): every eye is 2 m higher too, so
+    the triangle, and so the cost and the placement, are unchanged."""
+    import dataclasses
+
+    free = room()
+    ny, nx = free.shape
+    kw: dict[str, Any] = dict(
+        free=free,
+        guide_score=np.full((1, ny, nx), 2.0),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+    )
+    ground = make_problem(landmark_center=np.array([[3.0, 6.0, 2.2]]), **kw)
+    upstairs = dataclasses.replace(
+        make_problem(landmark_center=np.array([[3.0, 6.0, 4.2]]), **kw), floor_z=2.0
+    )
+    a, b = exhaustive(evaluate(ground)), exhaustive(evaluate(upstairs))
+    assert a.state is not None and (a.state, a.entry) == (b.state, b.entry)
+    assert b.cost == pytest.approx(a.cost)
+    ev = evaluate(upstairs)
+    assert b.state is not None and b.entry is not None
+    assert float(ev.terms(b.state, b.entry).cost[0]) == pytest.approx(a.cost)
