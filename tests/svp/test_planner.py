@@ -393,6 +393,11 @@ def _check_plan(
     # side by side: the angle at the visitor between the robot's eyes and the landmark
     a2 = math.acos(np.dot(g - v, c - v) / (np.linalg.norm(g - v) * np.linalg.norm(c - v)))
     assert abs(a2 - params.side_by_side_angle_rad) <= params.side_by_side_tolerance_rad + 1e-9
+    # the visitor faces the landmark; the robot faces between the visitor and the landmark
+    assert result.visitor.yaw == pytest.approx(math.atan2(c[1] - v[1], c[0] - v[0]))
+    for target in (v, c):
+        to = math.atan2(target[1] - g[1], target[0] - g[0])
+        assert math.cos(to - result.guide.yaw) > 0.0  # within 90 degrees of its heading
     # the arm can point at it
     elev = math.atan2(c[2] - g[2], math.dist(c[:2], g[:2]))
     assert elev <= guide_m.max_pointing_elevation_rad

@@ -277,6 +277,7 @@ def test_no_solution_reason_names_the_constraint_and_the_best_score() -> None:
     reason = ev.reason()
     assert "guide visibility" in reason
     assert "best guide score 0.30 (need 0.50) for lm0" in reason
+    assert "best visitor score" not in reason  # no state got as far as the visitor's threshold
 
 
 def test_low_acuity_needs_a_better_seen_landmark() -> None:
