@@ -278,10 +278,19 @@ def _run_tests(copy: Path, module: str, timeout_s: float) -> tuple[str, float]:
     return ("survived" if proc.returncode == 0 else "killed"), seconds
 
 
-def run(modules: list[str], *, max_per_module: int, seed: int, jobs: int) -> list[Outcome]:
+def run(
+    modules: list[str],
+    *,
+    max_per_module: int,
+    seed: int,
+    jobs: int,
+    lines: set[int] | None = None,
+) -> list[Outcome]:
     chosen: list[Mutant] = []
     for module in modules:
         every = mutants_of(module)
+        if lines is not None:
+            every = [m for m in every if m.line in lines]
         if max_per_module and len(every) > max_per_module:
             every = sorted(
                 random.Random(f"{seed}:{module}").sample(every, max_per_module),
@@ -359,6 +368,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=22)
     parser.add_argument("--jobs", type=int, default=2, help="mutants tested at once")
     parser.add_argument("--list", action="store_true", help="list the mutants, run nothing")
+    parser.add_argument(
+        "--lines", type=int, nargs="+", help="only the mutants on these lines (all of them)"
+    )
     parser.add_argument("--json", type=Path, help="write every outcome here")
     parser.add_argument("--markdown", action="store_true", help="print docs/TESTING.md rows")
     args = parser.parse_args()
@@ -371,7 +383,13 @@ def main() -> int:
             for mutant in mutants_of(m):
                 print(f"{m}:{mutant.line} #{mutant.index} {mutant.what}")
         return 0
-    outcomes = run(modules, max_per_module=args.max_per_module, seed=args.seed, jobs=args.jobs)
+    outcomes = run(
+        modules,
+        max_per_module=0 if args.lines else args.max_per_module,
+        seed=args.seed,
+        jobs=args.jobs,
+        lines=set(args.lines) if args.lines else None,
+    )
     rows = summary(outcomes)
     if args.json:
         args.json.write_text(

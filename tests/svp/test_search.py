@@ -376,6 +376,8 @@ def test_no_solution_names_the_constraint_that_bound(
     assert counted in reason
     others = {"by guide visibility", "by visitor visibility", "by pointing elevation", "by time"}
     assert not any(o in reason for o in others - {counted})
+    # both saw it well enough: neither threshold is hinted at
+    assert "best guide score" not in reason and "best visitor score" not in reason
 
 
 def test_the_chosen_states_terms_hold_the_routes_own_duration_and_steps() -> None:
@@ -469,3 +471,22 @@ def test_a_floor_raised_with_everything_on_it_costs_the_same() -> None:
     ev = evaluate(upstairs)
     assert b.state is not None and b.entry is not None
     assert float(ev.terms(b.state, b.entry).cost[0]) == pytest.approx(a.cost)
+
+
+def test_a_landmark_seen_exactly_at_the_threshold_is_seen_well_enough() -> None:
+    """V >= V_min (the paper's "at least"): a score of exactly 0.5 everywhere still has
+    placements; just below it, none."""
+    free = room()
+    ny, nx = free.shape
+    kw: dict[str, Any] = dict(
+        free=free,
+        landmark_center=np.array([[3.0, 6.0, 2.0]]),
+        guide_start=(3, 3),
+        visitor_start=(3, 5),
+        destination=(10, 12),
+    )
+    at = make_problem(guide_score=np.full((1, ny, nx), 0.5), **kw)
+    below = make_problem(guide_score=np.full((1, ny, nx), 0.4999), **kw)
+    assert at.params.v_min_guide == at.params.v_min_visitor == 0.5
+    assert exhaustive(evaluate(at)).state is not None
+    assert exhaustive(evaluate(below)).state is None
