@@ -45,9 +45,15 @@ AnswerAct = Literal["yes", "no", "seen", "not_seen"]
 class GuidanceRequest(Message):
     """dialogue -> agent: a visitor asks the way to a scenario destination."""
 
-    request_id: str = _ID
-    visitor_id: str = _ID
-    destination: str = Field(min_length=1, max_length=200)
+    request_id: str = Field(
+        min_length=1, max_length=128, description="Unique per request; sent twice, one request."
+    )
+    visitor_id: str = Field(
+        min_length=1, max_length=128, description="Whose HumanState perception reports."
+    )
+    destination: str = Field(
+        min_length=1, max_length=200, description="A destination's name in the scenario."
+    )
 
 
 class Utterance(Message):
@@ -68,7 +74,7 @@ class VisitorAnswer(Message):
     """dialogue -> agent: the visitor's answer to the last question."""
 
     request_id: str = _ID
-    act: AnswerAct
+    act: AnswerAct = Field(description="yes / no to ask_to_follow, seen / not_seen to check_seen.")
 
 
 # --- perception ----------------------------------------------------------------------------
@@ -78,12 +84,16 @@ class HumanState(Message):
     """perception -> agent: where a visitor is and what they are like."""
 
     visitor_id: str = _ID
-    x: float
-    y: float
-    yaw: float = 0.0
-    eye_height_m: float | None = Field(None, gt=0.3, lt=2.5)
-    speed_mps: float | None = Field(None, ge=0.0, le=5.0)
-    stamp: float | None = None  # seconds, sender's clock (time.time())
+    x: float = Field(description="m, scenario frame.")
+    y: float = Field(description="m, scenario frame.")
+    yaw: float = Field(0.0, description="rad, counter-clockwise from +x.")
+    eye_height_m: float | None = Field(
+        None, gt=0.3, lt=2.5, description="Eyes above the floor; None: the agent's default."
+    )
+    speed_mps: float | None = Field(
+        None, ge=0.0, le=5.0, description="Walking speed; None: the agent's default."
+    )
+    stamp: float | None = Field(None, description="s, the sender's clock (time.time()).")
 
 
 # --- task ----------------------------------------------------------------------------------
@@ -117,10 +127,10 @@ class TaskResult(Message):
 
     request_id: str = _ID
     outcome: Outcome
-    reason: str | None = None
-    landmark: str | None = None
-    guide: Pose2 | None = None
-    visitor: Pose2 | None = None
+    reason: str | None = Field(None, description="Why it failed or was rejected, one line.")
+    landmark: str | None = Field(None, description="The landmark pointed at, if any.")
+    guide: Pose2 | None = Field(None, description="Where the robot stood to point.")
+    visitor: Pose2 | None = Field(None, description="Where the visitor stood.")
 
 
 class TaskTree(Message):

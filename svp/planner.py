@@ -87,7 +87,13 @@ class Planner:
 
     @classmethod
     def from_scenario(cls, name_or_path: str | Path, **kwargs: Any) -> Planner:
-        """A planner for a built-in scenario name or a scenario folder."""
+        """A planner for a scenario.
+
+        ``name_or_path``: a built-in scenario's name (``mall``, ``lab``, ``clinic``,
+        ``terminal``) or a folder holding ``scenario.toml``; ``kwargs`` go to the constructor
+        (``cache_dir``, ``backend``, ``workers``, ``progress``). Grids are built or read from the
+        cache on first use (or at :meth:`prepare`). Raises ScenarioError, one line, for an
+        unknown name or a malformed folder."""
         return cls(load_scenario(name_or_path), **kwargs)
 
     # --- grids -------------------------------------------------------------------------
@@ -213,8 +219,13 @@ class Planner:
         params: PlannerParams | None = None,
         base_xy: tuple[float, float] | None = None,
     ) -> PlanRequest:
-        """A request for one of the scenario's destinations, its routes as the landmarks
-        (``base_xy``: where the robot returns; None: where it stands now)."""
+        """A PlanRequest for one of the scenario's destinations, its routes as the landmarks.
+
+        ``destination``: a destination's name; ``guide_xy`` and ``visitor_xy``: where the robot
+        and the visitor stand now (m, scenario frame); ``visitor_model``, ``guide_model`` and
+        ``params``: None for their defaults; ``base_xy``: where the robot returns after the task
+        (D_max and T_Return are measured from it; None: where it stands now). Raises
+        RequestError, one line, for an unknown destination or a bad value."""
         try:
             dest = self.scenario.destination(destination)
             landmarks = self.scenario.landmark_requests(destination)
@@ -436,7 +447,13 @@ class Planner:
         return layer
 
     def plan(self, request: PlanRequest) -> PlanResult:
-        """Where the guide and the visitor should stand, and which landmark to point at."""
+        """Where the robot and the visitor should stand, and which landmark to point at.
+
+        ``request``: positions in metres in the scenario frame, models and parameters (their
+        defaults documented on the models). Returns a PlanResult: ``status`` ``ok`` with both
+        poses (yaw in radians), the landmark, what both see, the cost of eq. (1) and its terms;
+        or ``no_solution`` with the reason (the constraint that bound). Raises RequestError,
+        one line, for a position off the map or an unknown landmark."""
         t0 = time.perf_counter()
         problem = self.problem(request)
         ev = evaluate(problem)
