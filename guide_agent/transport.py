@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import random
 import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -103,11 +104,36 @@ def decode(model: type[M], payload: bytes, *, key: str) -> M | None:
     return None
 
 
+def _ephemeral_low() -> int:
+    """The first port the kernel hands out for connections and ``:0`` listeners."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
 def free_port() -> int:
-    """A TCP port on loopback that nobody uses right now (tests, the demo, benchmarks)."""
-    with socket.socket() as sock:
+    """A TCP port on loopback that nobody uses right now (tests, the demo, benchmarks).
+
+    Drawn below the kernel's ephemeral range: a port the kernel picked itself (``bind(0)``)
+    may be handed to another process's connection or ``:0`` listener before the caller binds
+    it, a port below that range only to someone who asks for it by number."""
+    high = _ephemeral_low() - 1
+    low = max(1024, high - 12_000)
+    for _ in range(200):
+        port = _RANDOM.randint(low, high)
+        with socket.socket() as sock:
+            try:
+                sock.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    with socket.socket() as sock:  # a crowded range: let the kernel pick
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+_RANDOM = random.SystemRandom()  # every process draws its own ports
 
 
 def undeclare_all(handles: list[Any]) -> None:
