@@ -31,20 +31,7 @@ def _schema(_: argparse.Namespace) -> int:
     from guide_msgs import messages
 
     models: list[type[BaseModel]] = [
-        messages.GuidanceRequest,
-        messages.Utterance,
-        messages.VisitorAnswer,
-        messages.HumanState,
-        messages.TaskStatus,
-        messages.TaskResult,
-        messages.TaskPlan,
-        messages.TaskTree,
-        messages.NavGoal,
-        messages.NavCancel,
-        messages.NavState,
-        messages.PointGesture,
-        messages.GestureCancel,
-        messages.GestureState,
+        *messages.WIRE_MODELS,
         messages.PlanRequest,
         messages.PlanResult,
     ]

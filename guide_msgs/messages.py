@@ -213,7 +213,26 @@ class GestureState(Message):
     detail: str = ""
 
 
+#: Every model that travels on a Zenoh key, in the order the references list them.
+WIRE_MODELS: tuple[type[Message], ...] = (
+    GuidanceRequest,
+    Utterance,
+    VisitorAnswer,
+    HumanState,
+    TaskStatus,
+    TaskResult,
+    TaskPlan,
+    TaskTree,
+    NavGoal,
+    NavCancel,
+    NavState,
+    PointGesture,
+    GestureCancel,
+    GestureState,
+)
+
 __all__ = [
+    "WIRE_MODELS",
     "AnswerAct",
     "GestureCancel",
     "GestureState",

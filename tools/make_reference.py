@@ -24,7 +24,7 @@ from pydantic.fields import FieldInfo  # noqa: E402
 from pydantic_core import PydanticUndefined  # noqa: E402
 
 from guide_msgs import messages  # noqa: E402
-from svp import models  # noqa: E402
+from svp import models, scenario  # noqa: E402
 from svp.routes.models import Route, RouteStep  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "reference.md"
@@ -34,22 +34,7 @@ SECTIONS: list[tuple[str, str, list[type[BaseModel]]]] = [
         "Zenoh messages",
         "One model per key (docs/interfaces.md has the keys); JSON, numbers finite, unknown "
         "fields ignored on input and never produced.",
-        [
-            messages.GuidanceRequest,
-            messages.Utterance,
-            messages.VisitorAnswer,
-            messages.HumanState,
-            messages.TaskStatus,
-            messages.TaskResult,
-            messages.TaskPlan,
-            messages.TaskTree,
-            messages.NavGoal,
-            messages.NavCancel,
-            messages.NavState,
-            messages.PointGesture,
-            messages.GestureCancel,
-            messages.GestureState,
-        ],
+        list(messages.WIRE_MODELS),
     ),
     (
         "The route of a route utterance",
@@ -75,8 +60,6 @@ SECTIONS: list[tuple[str, str, list[type[BaseModel]]]] = [
 
 
 def _scenario_models() -> list[type[BaseModel]]:
-    from svp import scenario
-
     return [
         scenario.ScenarioSpec,
         scenario.GridSpec,

@@ -197,11 +197,7 @@ class Ros2Bridge:
             t.join(timeout=5.0)
         self._threads = []
         undeclare_all(self._handles)
-        for pub in self._pubs.values():
-            try:
-                pub.undeclare()
-            except Exception as exc:
-                log.debug("undeclare failed: %s", exc)
+        undeclare_all(list(self._pubs.values()))
         self._pubs = {}
         if self._node is not None:
             self._node.destroy_node()

@@ -61,12 +61,13 @@ def path(*, frame_id: str, now_s: float, points: Sequence[tuple[float, float]], 
     """A ``nav_msgs/Path`` through ``points``, each pose facing the next."""
     poses = []
     for i, (x, y) in enumerate(points):
-        nx, ny = points[min(i + 1, len(points) - 1)]
-        if i == len(points) - 1 and i > 0:
-            px, py = points[i - 1]
-            yaw = math.atan2(y - py, x - px)
+        # toward the next point; the last one keeps the heading of the leg that reached it
+        leg = min(i, len(points) - 2)
+        if leg < 0:  # a single point: no heading
+            yaw = 0.0
         else:
-            yaw = math.atan2(ny - y, nx - x)
+            (ax, ay), (bx, by) = points[leg], points[leg + 1]
+            yaw = math.atan2(by - ay, bx - ax)
         poses.append(pose_stamped(frame_id=frame_id, now_s=now_s, x=x, y=y, z=z, yaw=yaw))
     return Path(header=header(frame_id, now_s), poses=poses)
 

@@ -82,3 +82,16 @@ def test_a_bad_configuration_exits_2_with_one_line(tmp_path: Path) -> None:
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("guide-agent router: error:")
     assert "router.json5" in lines[0]
+
+
+def test_free_ports_come_from_below_the_kernels_own_range() -> None:
+    """A port the kernel hands out itself (to a connection, to a ``:0`` listener) can never be
+    one ``free_port`` gave, and each is bindable when it is given."""
+    import socket
+
+    ephemeral_low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    ports = [free_port() for _ in range(50)]
+    assert all(1024 <= p < ephemeral_low for p in ports), ports
+    assert len(set(ports)) > 40  # drawn, not one port over and over
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", ports[-1]))

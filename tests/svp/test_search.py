@@ -424,6 +424,11 @@ def test_a_robot_that_cannot_move_turns_the_visitor_round_it() -> None:
     assert best.state is not None and plain.state == best.state
     assert plain.cost == pytest.approx(best.cost)
     assert len({int(c) for c in ev.guide_cell}) == 1
+    # the search starts from another direction than the best: it has to turn round the guide
+    from svp.search import _seed
+
+    K = ev.ring.size
+    assert _seed(ev) % K != int(ev.offset[best.state])
 
 
 def test_the_visitor_visibility_hint_names_the_best_landmark_even_the_first() -> None:

@@ -59,6 +59,7 @@ class Robot:
         self.goals: list[dict] = []  # {"uuid", "status", "x", "y", "stamp", "abort_at"}
         self.goal_count = 0
         self.first_goal_at: float | None = None
+        self.foreign_at: float | None = None  # when another client's goal appears
         n = self.node
         self.amcl = n.create_publisher(PoseWithCovarianceStamped, "amcl_pose", LATCHED)
         self.visitor_pub = n.create_publisher(PoseStamped, "visitor_pose", RELIABLE)
@@ -189,8 +190,7 @@ class Robot:
                 if move(self.robot, (g["x"], g["y"]), self.args.speed_mps * dt):
                     g["status"] = GoalStatus.STATUS_SUCCEEDED
                     changed = True
-            foreign_at = getattr(self, "foreign_at", None)
-            if foreign_at is not None and now >= foreign_at:
+            if self.foreign_at is not None and now >= self.foreign_at:
                 self.foreign_at = None
                 for g in self.goals:
                     if g["status"] == GoalStatus.STATUS_EXECUTING:
