@@ -15,7 +15,8 @@ Score (0-100) of a phrase against one of a destination's words, the highest of:
 
 * ``fuzz.ratio``: the whole phrase with a typo or two ("bokshop" ~ "bookshop": 93);
 * ``fuzz.token_set_ratio``: the same words in another order, or one side's words all among the
-  other's ("shoe" ~ "shoe shop", "office" ~ "office 1");
+  other's ("shoe" ~ "shoe shop", "office" ~ "office 1"); a phrase holding all of a word's words
+  and more counts at most as a word's start (90), so "larg hall" is the large hall, not "hall";
 * for phrases of at least :data:`MIN_PREFIX_CHARS` characters, :data:`PREFIX_WEIGHT` x the
   ratio against the start of each word ("books" ~ "bookshop": 90, "elev" ~ "elevators": 90);
   not its middle ("ice" is not "office"), and not for shorter phrases ("x" is not "exit").
@@ -84,7 +85,12 @@ def score(phrase: str, word: str) -> float:
         return 0.0
     if phrase == word:
         return 100.0
-    best = max(fuzz.ratio(phrase, word), fuzz.token_set_ratio(phrase, word))
+    in_set = fuzz.token_set_ratio(phrase, word)
+    if set(word.split()) < set(phrase.split()):
+        # the phrase says more than this word: "larg hall" holds "hall", but it spells most of
+        # "large hall"; weighed as a word's start is, so the fuller match wins
+        in_set = min(in_set, PREFIX_WEIGHT * 100.0)
+    best = max(fuzz.ratio(phrase, word), in_set)
     if len(phrase) >= MIN_PREFIX_CHARS:
         for w in {*word.split(), word.replace(" ", "")}:
             if len(w) > len(phrase):

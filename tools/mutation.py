@@ -79,6 +79,7 @@ MODULES: dict[str, list[str]] = {  # quickest first: with -x a killed mutant end
     ],
     "svp/routes/words.py": ["tests/svp/test_route_words.py", "tests/scenarios/test_directions.py"],
     "svp/routes/directions.py": [
+        "tests/svp/test_route_directions.py",
         "tests/svp/test_route_words.py",
         "tests/svp/test_route_anchors.py",
         "tests/scenarios/test_directions.py",

@@ -183,9 +183,7 @@ def compute_directions(
     path = np.vstack([np.asarray(start_xy, dtype=float)[None], cells[1:-1], cells[-1:]])
     if len(cells) == 1:
         path = np.vstack([np.asarray(start_xy, dtype=float)[None], cells])
-    corners = legs(nav, path)
-    if len(corners) < 2 or float(np.hypot(*(corners[-1] - corners[0]))) < 1e-9:
-        corners = np.vstack([corners[:1], corners[-1:]])
+    corners = legs(nav, path)  # at least the start and the goal
     walk = Walk.of(corners)
     moves = manoeuvres(walk, junctions_on(walk, ctx.graph, nav), nav, ctx.graph)
     named = {n for n in (pointed, destination_landmark) if n is not None}
@@ -261,7 +259,7 @@ def _steps(
     asked = moves[keep] if keep < len(moves) else None
     ends = [m.s for m in told] + [asked.s if asked is not None else walk.length_m]
     corners = walk.corners
-    h0 = bearing(corners[0], corners[1]) if len(corners) > 1 else 0.0
+    h0 = bearing(corners[0], corners[1])
     steps = [
         RouteStep(
             action="straight",
@@ -271,7 +269,7 @@ def _steps(
             landmark=pointed,
         )
     ]
-    budget = MAX_STEPS - 2 - len(told) - (1 if asked is not None else 0)
+    budget = MAX_STEPS - 2 - len(told)  # passes left beside setting off and the last step
     said = set(named) if named is not None else set()
     starts = [0.0] + [m.s for m in told]
     for i, (s0, s1) in enumerate(zip(starts, ends, strict=True)):
@@ -307,7 +305,7 @@ def _steps(
         )
         return steps
     end = corners[-1]
-    h_last = bearing(corners[-2], corners[-1]) if len(corners) > 1 else 0.0
+    h_last = bearing(corners[-2], corners[-1])
     ordinal = None
     side: Side | None
     if destination_landmark is not None and destination_landmark in ctx.centres:

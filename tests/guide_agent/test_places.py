@@ -192,6 +192,22 @@ def test_words_at_the_edge_of_the_threshold_are_decided_as_a_person_would(
     assert matcher.match(words).destination == expected
 
 
+@pytest.mark.parametrize(
+    ("words", "expected"),
+    [
+        ("larg hall", "large_hall"),  # holds "hall", but spells most of "large hall"
+        ("the large hal", "large_hall"),
+        ("bakery shop", "l1"),  # a word's whole name with more words still finds it
+        ("the big hall", "hall"),
+        ("lockers room", "lockers"),
+    ],
+)
+def test_a_phrase_with_more_words_than_a_name_goes_where_it_says_most(
+    matcher: PlaceMatcher, words: str, expected: str
+) -> None:
+    assert matcher.match(words).destination == expected
+
+
 def test_a_phrase_equal_to_a_title_is_not_ambiguous_with_a_longer_one() -> None:
     """ "shoe shop" is one destination's title and all of another's words: the equal one wins
     (the other scores 99, capped below an exact 100)."""

@@ -16,9 +16,7 @@ from svp.placement import bisector_yaw, cell_index, cells_in_play, fmt
 def test_the_robot_faces_halfway_between_the_visitor_and_the_landmark() -> None:
     g = np.array([0.0, 0.0])
     # unequal distances: the bisector of the directions, not of the vectors
-    assert bisector_yaw(g, np.array([2.0, 0.0]), np.array([0.0, 1.0])) == pytest.approx(
-        math.pi / 4
-    )
+    assert bisector_yaw(g, np.array([2.0, 0.0]), np.array([0.0, 1.0])) == pytest.approx(math.pi / 4)
     # seen from elsewhere: the same angle, turned with the scene
     yaw = bisector_yaw(np.array([1.0, 1.0]), np.array([1.0, 4.0]), np.array([-2.0, 1.0]))
     assert yaw == pytest.approx(3 * math.pi / 4)
@@ -26,9 +24,7 @@ def test_the_robot_faces_halfway_between_the_visitor_and_the_landmark() -> None:
     opposite = bisector_yaw(g, np.array([1.0, 0.0]), np.array([-3.0, 0.0]))
     assert math.cos(opposite) == pytest.approx(0.0, abs=1e-9)
     # on top of one of them: it faces the other
-    assert bisector_yaw(g, np.array([0.0, 0.0]), np.array([0.0, 2.0])) == pytest.approx(
-        math.pi / 2
-    )
+    assert bisector_yaw(g, np.array([0.0, 0.0]), np.array([0.0, 2.0])) == pytest.approx(math.pi / 2)
     assert bisector_yaw(g, np.array([0.0, -3.0]), np.array([0.0, 0.0])) == pytest.approx(
         -math.pi / 2
     )
@@ -89,3 +85,60 @@ def test_a_robot_that_may_not_move_can_still_stand_where_it_is() -> None:
 def test_a_plan_in_the_log_reads_as_coordinates() -> None:
     assert fmt(None) == "-"
     assert fmt(Pose2(x=1.234, y=-5.0, yaw=1.0)) == "(1.23, -5.00)"
+
+
+def test_every_landmark_that_could_pass_is_re_measured_for_the_visible_list() -> None:
+    """The grid scores a landmark at cell centres; the spots are not centres, so one the grid
+    shows at 60 % of the threshold can pass when measured there, and is measured: the visible
+    list names it. One at 40 % is not cast again (bodies only hide; a spot within the cell
+    does not see more than twice what the centre does)."""
+    from svp.placement import Placement
+    from svp.search import evaluate, exhaustive
+    from tests.svp.planner_scenes import make_problem
+
+    params = PlannerParams(resolution_m=0.4, v_min_guide=0.5, v_min_visitor=0.5)
+    free = np.ones((10, 10), dtype=bool)
+    # lm1 at 60 % for both; lm2 at 40 % for the visitor only, lm3 for the guide only
+    by_guide = np.stack([np.full((10, 10), v) for v in (2.0, 0.3, 2.0, 0.2)])
+    by_visitor = np.stack([np.full((10, 10), v) for v in (2.0, 0.3, 0.2, 2.0)])
+    p = make_problem(
+        free=free,
+        guide_score=by_guide,
+        visitor_score=by_visitor,
+        landmark_center=np.array([[2, 2, 2], [0, 2, 2], [2, 0, 2], [0, 0, 2]], dtype=float),
+        guide_start=(5, 5),
+        visitor_start=(5, 7),
+        destination=(9, 9),
+        params=params,
+    )
+    ev = evaluate(p)
+    best = exhaustive(ev)
+    assert best.state is not None and best.entry == 0
+    measured: list[int] = []
+
+    def measure(
+        problem: object, g: np.ndarray, v: np.ndarray, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        measured.extend(int(i) for i in idx)
+        seen = np.array([2.0, 1.0, 1.0, 1.0])[idx]  # what the spots really see: all, well
+        return seen, seen
+
+    placement = Placement(
+        guide_xy=p.cell_xy(np.array([ev.guide_cell[best.state]]))[0],
+        visitor_xy=ev.visitor_xy[best.state],
+        entry=0,
+        terms=ev.terms(best.state, 0),
+        d_guide_m=0.0,
+        d_visitor_m=0.0,
+        rejected=0,
+    )
+    request = PlanRequest(
+        guide=Point2(x=2.0, y=2.0),
+        visitor=Point2(x=2.8, y=2.0),
+        destination=Point2(x=3.6, y=3.6),
+        landmarks=[LandmarkRequest(name=n) for n in p.landmark_names],
+        params=params,
+    )
+    result = placement.result(measure=measure, request=request, ev=ev, outcome=best)
+    assert sorted(measured) == [0, 1]
+    assert result.visible_landmarks == ["lm0", "lm1"]

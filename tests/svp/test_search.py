@@ -495,3 +495,69 @@ def test_a_landmark_seen_exactly_at_the_threshold_is_seen_well_enough() -> None:
     assert at.params.v_min_guide == at.params.v_min_visitor == 0.5
     assert exhaustive(evaluate(at)).state is not None
     assert exhaustive(evaluate(below)).state is None
+
+
+#: the eight cells round a cell, as (dy, dx), and the ring direction k of 8 that looks at each
+#: (k = 0 along +x, counter-clockwise: +y is +iy on these grids)
+AROUND = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)]
+
+
+def _one_lane_problem(free: np.ndarray, seen_at: tuple[int, int], **kw: Any) -> Problem:
+    """Everything seen by the guide; the visitor sees the landmark from one cell only, so one
+    state is valid; 8 visitor directions at 0.75 m on a 0.8 m grid, each on a neighbour cell."""
+    ny, nx = free.shape
+    visitor_score = np.zeros((1, ny, nx))
+    visitor_score[0][seen_at] = 2.0
+    args: dict[str, Any] = dict(
+        free=free,
+        guide_score=np.where(free, 2.0, 0.0)[None],
+        visitor_score=visitor_score,
+        landmark_center=np.array([[seen_at[1] * 0.8, seen_at[0] * 0.8, 2.0]]),
+        destination=seen_at,
+        resolution_m=0.8,
+        guide_model=GuideModel(max_range_m=20.0),
+        params=PlannerParams(
+            resolution_m=0.8, t_max_s=300.0, visitor_directions=8, side_by_side=False
+        ),
+    )
+    args.update(kw)
+    return make_problem(**args)
+
+
+@pytest.mark.parametrize(("dy", "dx"), AROUND)
+def test_the_pair_walks_a_one_cell_lane_in_each_of_the_eight_directions(dy: int, dx: int) -> None:
+    """A lane one cell wide: the pair can only walk it together, the visitor a step ahead, so
+    the one valid state at its far end is reached only by the joint step along the lane."""
+    n = 16  # the lane's eight cells fit from the middle in every direction
+    free = np.zeros((n, n), dtype=bool)
+    lane = [(7 + i * dy, 7 + i * dx) for i in range(8)]
+    for c in lane:
+        free[c] = True
+    p = _one_lane_problem(free, lane[-1], guide_start=(7, 7), visitor_start=(7 + dy, 7 + dx))
+    ev = evaluate(p)
+    best, plain = exhaustive(ev), propagation(ev)
+    assert best.state is not None
+    assert int(ev.guide_cell[best.state]) == lane[-2][0] * n + lane[-2][1]  # the end's neighbour
+    assert plain.state == best.state
+
+
+@pytest.mark.parametrize("way", [1, -1])
+def test_a_robot_that_cannot_move_turns_the_visitor_round_it_either_way(way: int) -> None:
+    """Range 0 and two free cells beside the robot, neighbouring directions: the visitor starts
+    on one and sees the landmark only from the other, one step round the robot, ``way``
+    (+1 counter-clockwise); every other spot round it is a wall."""
+    n, g = 9, (4, 4)
+    k0 = 3
+    start = (g[0] + AROUND[k0][0], g[1] + AROUND[k0][1])
+    k1 = (k0 + way) % 8
+    target = (g[0] + AROUND[k1][0], g[1] + AROUND[k1][1])
+    free = np.zeros((n, n), dtype=bool)
+    for c in (g, start, target):
+        free[c] = True
+    p = _one_lane_problem(
+        free, target, guide_start=g, visitor_start=start, guide_model=GuideModel(max_range_m=0.0)
+    )
+    ev = evaluate(p)
+    best, plain = exhaustive(ev), propagation(ev)
+    assert best.state is not None and int(ev.offset[best.state]) == k1
+    assert plain.state == best.state
