@@ -11,7 +11,7 @@ The task's keys (``TASK_KEYS``, cleared when a request is taken) are: ``request`
 placement, decided once when the plan arrives), ``landmark``/``route`` (what is pointed at now),
 ``tried`` (landmarks pointed at without success), ``seen`` (the landmark the visitor saw),
 ``failure`` (reason of the latest failure), ``retryable`` (whether re-planning may help),
-``replans``, ``phase``/``phase_detail`` (what a person watching sees), ``excluded`` (landmarks
+``phase``/``phase_detail`` (what a person watching sees), ``excluded`` (landmarks
 the next plan must not use), ``last_answer``, ``pointing_failure``, ``second_landmark``.
 
 The world's keys (``WORLD_KEYS``, written every tick by the first branch from the port):
@@ -52,7 +52,6 @@ TASK_KEYS = (
     "seen",
     "failure",
     "retryable",
-    "replans",
     "phase",
     "phase_detail",
     "excluded",
@@ -108,7 +107,7 @@ class PlannerApi(Protocol):
 
 
 class PeerStatus(Protocol):
-    """What the tree knows of its peers' liveliness (:class:`guide_agent.health.PeerWatch`)."""
+    """What the tree knows of its peers' liveliness (:class:`guide_agent.net.health.PeerWatch`)."""
 
     def down(self, component: str) -> bool: ...
 
@@ -161,23 +160,30 @@ def context_of(node: py_trees.behaviour.Behaviour, kwargs: dict[str, Any]) -> Ta
     return ctx
 
 
-class TaskBehaviour(py_trees.behaviour.Behaviour):
-    """A behaviour with the task context and access to the blackboard keys it declares.
+if TYPE_CHECKING:
+    _Node = py_trees.behaviour.Behaviour
+else:
+    _Node = object
 
-    Built without any context (so a tree can be built and printed with no middleware); the
-    context arrives in :meth:`setup` (``tree.setup(ctx=...)``), which also attaches the
-    blackboard client in the agent's namespace. ``READS``/``WRITES`` (class attributes) are
-    what the behaviour itself touches; ``reads`` adds what the functions handed to it read.
-    Reading or writing anything else raises, which the agent turns into a failed task: the
-    data flow stays what the tree says it is."""
+
+class TaskNode(_Node):
+    """What every node of the task tree shares, behaviour or decorator (a mixin before the
+    py_trees class): the task context and the blackboard keys the node declares.
+
+    ``READS``/``WRITES`` (class attributes) and the ``reads``/``writes`` given to
+    :meth:`declare_keys` (called from ``__init__``: what the functions handed to the node read)
+    are fixed when the node is built; they are registered in :meth:`setup`, where the agent's
+    namespace arrives with the context (``tree.setup(ctx=...)``: tests run several agents in one
+    process, and the blackboard storage is global). Reading or writing anything else raises,
+    which the agent turns into a failed task: the data flow stays what the tree says it is."""
 
     READS: ClassVar[tuple[str, ...]] = ()
     WRITES: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, name: str, *, reads: Iterable[str] = ()) -> None:
-        super().__init__(name)
-        self.writes = frozenset(self.WRITES)
-        self.reads = frozenset(set(self.READS) | set(reads)) - self.writes
+    def declare_keys(self, *, reads: Iterable[str] = (), writes: Iterable[str] = ()) -> None:
+        """Fix the keys this node reads and writes (its class's, and these)."""
+        self.writes = frozenset({*self.WRITES, *writes})
+        self.reads = frozenset({*self.READS, *reads}) - self.writes
         self._ctx: TaskContext | None = None
 
     def setup(self, **kwargs: Any) -> None:
@@ -201,6 +207,15 @@ class TaskBehaviour(py_trees.behaviour.Behaviour):
             return self.bb.get(key)
         except KeyError:
             return default
+
+
+class TaskBehaviour(TaskNode, py_trees.behaviour.Behaviour):
+    """A leaf of the task tree: built without any context (so a tree can be built and printed
+    with no middleware), set up with it (:class:`TaskNode`)."""
+
+    def __init__(self, name: str, *, reads: Iterable[str] = ()) -> None:
+        super().__init__(name)
+        self.declare_keys(reads=reads)
 
     def fail(self, reason: str, *, retryable: bool = False) -> Status:
         """Record why the task cannot go on this way and return FAILURE."""

@@ -21,7 +21,7 @@ from svp.models import Pose2
 
 log = logging.getLogger(__name__)
 
-#: Longest one navigation goal may take before it is cancelled (world seconds; the Timeout
+#: Longest one navigation goal may take before it is cancelled (world seconds; the WorldTimeout
 #: around a MoveTo).
 NAV_TIMEOUT_S = 60.0
 #: Navigation that has not reported for this long is taken for dead (world seconds).
@@ -55,8 +55,9 @@ class MoveTo(TaskBehaviour):
 
     Fails when navigation reports ``aborted`` or ``canceled`` (with its detail), falls silent
     for ``silence_s`` or withdraws its liveliness token; it leaves the robot stopped (NavCancel
-    on silence, death and pre-emption, which is also what a :class:`behaviours.timeout.Timeout`
-    around it does: wrap it in one, ``NAV_TIMEOUT_S`` by default).
+    on silence, death and pre-emption, which is also what a
+    :class:`behaviours.decorators.WorldTimeout` around it does: wrap it in one, ``NAV_TIMEOUT_S``
+    by default).
     """
 
     READS = ("nav_state", "nav_state_at")

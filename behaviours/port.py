@@ -4,7 +4,7 @@ Behaviours never see Zenoh (or any middleware): they publish commands through
 :meth:`WorldPort.publish` with a :class:`Outbound` topic, and what the world reports
 (navigation, perception, gestures, answers) reaches them on the blackboard, copied there once
 per tick by :class:`behaviours.perception.WorldToBlackboard` from :meth:`WorldPort.heard`. The
-agent's Zenoh bus (:class:`guide_agent.bus.Bus`) is one implementation; :class:`InMemoryPort` is
+agent's Zenoh bus (:class:`guide_agent.net.bus.Bus`) is one implementation; :class:`InMemoryPort` is
 another, for tests and for embedding the tree under another middleware.
 """
 

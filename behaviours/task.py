@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import logging
 import math
-from collections import deque
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Protocol
 
-import py_trees
 from py_trees.common import Status
 
-from behaviours.base import FAILS, PHASES, TASK_KEYS, TaskBehaviour, context_of
+from behaviours.base import FAILS, PHASES, TASK_KEYS, TaskBehaviour
 from behaviours.planning import visitor_model_from
 from guide_msgs.messages import GuidanceRequest, HumanState, NavState, Outcome, TaskResult
 from svp.models import PlanResult
@@ -20,36 +18,10 @@ from svp.routes.directions import Directions, second_landmark_candidates
 log = logging.getLogger(__name__)
 
 
-class RequestQueue:
-    """Requests accepted while the robot is busy, served in arrival order.
+class RequestSource(Protocol):
+    """Where TakeRequest finds the next request to serve (the agent's intake queue)."""
 
-    Policy (documented in INTERFACES terms): at most ``capacity`` requests wait beside the one in
-    service; one more is rejected as ``busy`` by the agent at once. Nothing is ever dropped
-    silently: every request either waits here or gets its TaskResult.
-    """
-
-    def __init__(self, capacity: int) -> None:
-        self.capacity = capacity
-        self._items: deque[GuidanceRequest] = deque()
-
-    def __len__(self) -> int:
-        return len(self._items)
-
-    def full(self) -> bool:
-        return len(self._items) >= self.capacity
-
-    def push(self, request: GuidanceRequest) -> None:
-        """Add a request; the caller applies the capacity policy (an idle robot's next request
-        passes through the queue too)."""
-        self._items.append(request)
-
-    def pop(self) -> GuidanceRequest | None:
-        return self._items.popleft() if self._items else None
-
-    def drain(self) -> list[GuidanceRequest]:
-        items = list(self._items)
-        self._items.clear()
-        return items
+    def pop(self) -> GuidanceRequest | None: ...
 
 
 class TakeRequest(TaskBehaviour):
@@ -58,7 +30,7 @@ class TakeRequest(TaskBehaviour):
 
     WRITES = TASK_KEYS
 
-    def __init__(self, name: str, *, queue: RequestQueue) -> None:
+    def __init__(self, name: str, *, queue: RequestSource) -> None:
         super().__init__(name)
         self.queue = queue
 
@@ -75,7 +47,6 @@ class TakeRequest(TaskBehaviour):
         self.bb.set("request", request)
         self.bb.set("tried", [])
         self.bb.set("excluded", [])
-        self.bb.set("replans", 0)
         self.bb.set("retryable", False)
         self.set_phase("received", f"{request.visitor_id} asks for {request.destination}")
         self.feedback_message = f"serving {request.request_id}: {request.destination}"
@@ -207,42 +178,6 @@ class ChooseVisibleFallback(TaskBehaviour):
                 log.info("fallback landmark: %s", name)
                 return Status.SUCCESS
         return self.fail("no other landmark of the destination is visible from here")
-
-
-class Replan(py_trees.decorators.Decorator):
-    """Run the child again (it re-plans from where both are) when it fails in a way re-planning
-    may cure (``retryable`` on the blackboard: the visitor stopped following, walked away, was
-    lost), at most ``max_replans`` times; any other failure, or one too many, is final."""
-
-    def __init__(self, name: str, *, child: py_trees.behaviour.Behaviour, max_replans: int) -> None:
-        super().__init__(name=name, child=child)
-        self.max_replans = max_replans
-
-    def setup(self, **kwargs: Any) -> None:
-        ctx = context_of(self, kwargs)
-        self.bb = self.attach_blackboard_client(name=self.name, namespace=ctx.namespace)
-        for key in ("replans", *FAILS):
-            self.bb.register_key(key=key, access=py_trees.common.Access.WRITE)
-
-    def update(self) -> Status:
-        if self.decorated.status != Status.FAILURE:
-            return self.decorated.status
-        failure = self.bb.get("failure") if self.bb.exists("failure") else None
-        retryable = bool(self.bb.get("retryable")) if self.bb.exists("retryable") else False
-        replans = int(self.bb.get("replans") or 0) if self.bb.exists("replans") else 0
-        if not retryable:
-            self.feedback_message = f"failed: {failure}"
-            return Status.FAILURE
-        if replans >= self.max_replans:
-            self.bb.set("failure", f"{failure}; gave up after {replans} re-plan(s)")
-            self.bb.set("retryable", False)
-            self.feedback_message = f"gave up: {failure}"
-            return Status.FAILURE
-        self.bb.set("replans", replans + 1)
-        self.bb.set("retryable", False)
-        self.feedback_message = f"re-planning ({replans + 1}/{self.max_replans}): {failure}"
-        log.info("%s", self.feedback_message)
-        return Status.RUNNING
 
 
 class FinishTask(TaskBehaviour):

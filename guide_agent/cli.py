@@ -16,13 +16,13 @@ from pydantic import BaseModel
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "run": ("guide_agent.agent", "the supervisor process: the behaviour tree, talking over Zenoh"),
+    "run": ("guide_agent.task.command", "the supervisor: the behaviour tree, talking over Zenoh"),
     "sim": ("guide_agent.sim.command", "simulated perception, navigation and gestures"),
-    "dialogue": ("guide_agent.dialogue", "a simulated dialogue process (scripted or interactive)"),
+    "dialogue": ("guide_agent.dialogue.command", "a simulated visitor (scripted or typed)"),
     "demo": ("guide_agent.demo", "agent, sim and dialogue as processes; one scripted task"),
     "kiosk": ("guide_agent.kiosk.command", "the visitor kiosk and operator web pages"),
     "replay": ("guide_agent.recording.replay", "the timeline of a recorded task (MCAP file)"),
-    "router": ("guide_agent.router", "a Zenoh router between the robot and remote screens"),
+    "router": ("guide_agent.net.router", "a Zenoh router between the robot and remote screens"),
     "ros2": ("guide_agent.ros2.command", "a ROS 2 robot (Nav2, tracker, speech, RViz) as world"),
 }
 

@@ -30,14 +30,14 @@ import numpy as np
 import zenoh
 from pydantic import ValidationError
 
-from guide_agent.dialogue import check_answers, wait_for_token
-from guide_agent.options import LEAF_LISTEN
+from guide_agent.dialogue.scripted import check_answers, wait_for_token
+from guide_agent.net.options import LEAF_LISTEN
+from guide_agent.net.transport import ZenohOptions, free_port, open_session
 from guide_agent.places import PlaceMatcher
 from guide_agent.signals import stop_on_signals
 from guide_agent.sim.config import WorldConfig, load_scenario_or_fail, visitor_model
 from guide_agent.sim.motion import FollowPolicy, visitor_start
 from guide_agent.timeline import Timeline, xy_text
-from guide_agent.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import AGENT, KIOSK, SIM, Keys
 from guide_msgs.messages import (
     TaskResult,

@@ -8,7 +8,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from guide_agent.dialogue import format_utterance
 from guide_msgs.keys import Keys
 from guide_msgs.messages import (
     GestureState,
@@ -24,6 +23,25 @@ from guide_msgs.messages import (
     Utterance,
     VisitorAnswer,
 )
+
+
+def format_utterance(utterance: Utterance) -> str:
+    """One readable line for what the robot said."""
+    extra = f" ({utterance.landmark})" if utterance.landmark else ""
+    if utterance.target is not None:
+        extra += f" -> ({utterance.target.x:.2f}, {utterance.target.y:.2f})"
+    text = " ".join(utterance.text.split())
+    return f"robot [{utterance.act}]{extra}: {text}"
+
+
+def format_result(result: TaskResult) -> str:
+    """One readable line for a task's outcome."""
+    parts = [f"result {result.request_id}: {result.outcome}"]
+    if result.landmark:
+        parts.append(f"landmark {result.landmark}")
+    if result.reason:
+        parts.append(f"reason: {' '.join(result.reason.split())}")
+    return ", ".join(parts)
 
 
 def xy_text(x: float, y: float) -> str:

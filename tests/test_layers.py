@@ -81,6 +81,56 @@ def test_packages_import_only_the_layers_below() -> None:
     assert wrong == []
 
 
+#: guide_agent's parts, lowest first: a module imports its own part or a lower one, never one
+#: above (the plumbing knows nothing of the task, the task nothing of the processes round it)
+GUIDE_AGENT_PARTS = [
+    {"net", "signals", "places"},
+    {"timeline", "recording"},
+    {"task"},
+    {"dialogue", "sim"},
+    {"kiosk", "ros2"},
+    {"demo"},
+    {"cli", "__main__"},
+]
+
+
+def _part_rank(module: str) -> int | None:
+    parts = module.split(".")
+    if parts[0] != "guide_agent" or len(parts) < 2:
+        return None
+    return next((i for i, group in enumerate(GUIDE_AGENT_PARTS) if parts[1] in group), None)
+
+
+def test_every_part_of_guide_agent_has_a_place_in_its_order() -> None:
+    unplaced = sorted(
+        m
+        for m in _modules()
+        if m.count(".") >= 1 and m.startswith("guide_agent.") and _part_rank(m) is None
+    )
+    assert unplaced == []
+
+
+def test_no_upward_arrow_inside_guide_agent() -> None:
+    """No module imports a part above its own (recording's replay once imported the demo)."""
+    up = []
+    for name, path in _modules().items():
+        rank = _part_rank(name)
+        for target in _imports(path, name):
+            other = _part_rank(target)
+            if rank is not None and other is not None and other > rank:
+                up.append(f"{name} imports {target}")
+    assert up == []
+
+
+def test_the_order_sees_an_upward_arrow_when_there_is_one(tmp_path: Path) -> None:
+    """The oracle itself: the plumbing importing the agent is upward; the reverse is not."""
+    bus = tmp_path / "bus.py"
+    bus.write_text("from guide_agent.task.agent import GuideAgent\n", encoding="utf-8")
+    targets = _imports(bus, "guide_agent.net.bus")
+    assert any((_part_rank(t) or 0) > (_part_rank("guide_agent.net.bus") or 0) for t in targets)
+    assert (_part_rank("guide_agent.task.agent") or 0) > (_part_rank("guide_agent.net.bus") or 0)
+
+
 def test_no_two_modules_import_each_other_in_any_form() -> None:
     cycles = [c for c in nx.simple_cycles(_graph()) if len(c) > 1]
     assert cycles == [], f"import cycles: {cycles[:5]}"

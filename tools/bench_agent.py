@@ -24,11 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import zenoh  # noqa: E402
 
-from guide_agent.agent import GuideAgent  # noqa: E402
-from guide_agent.config import AgentConfig  # noqa: E402
+from guide_agent.net.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from guide_agent.sim.config import WorldConfig  # noqa: E402
 from guide_agent.sim.node import World  # noqa: E402
-from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
+from guide_agent.task.agent import GuideAgent  # noqa: E402
+from guide_agent.task.config import AgentConfig  # noqa: E402
 from guide_msgs.keys import AGENT, Keys  # noqa: E402
 from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from svp.planner import Planner  # noqa: E402

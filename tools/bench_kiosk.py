@@ -29,15 +29,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import httpx  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from guide_agent.agent import GuideAgent  # noqa: E402
-from guide_agent.config import AgentConfig  # noqa: E402
 from guide_agent.kiosk.app import KioskSettings, create_app  # noqa: E402
 from guide_agent.kiosk.floorplan import FloorMap  # noqa: E402
 from guide_agent.kiosk.server import KioskServer  # noqa: E402
 from guide_agent.kiosk.suggest import Places  # noqa: E402
+from guide_agent.net.transport import ZenohOptions, free_port, open_session  # noqa: E402
 from guide_agent.sim.config import WorldConfig, load_navgrid  # noqa: E402
 from guide_agent.sim.node import World  # noqa: E402
-from guide_agent.transport import ZenohOptions, free_port, open_session  # noqa: E402
+from guide_agent.task.agent import GuideAgent  # noqa: E402
+from guide_agent.task.config import AgentConfig  # noqa: E402
 from guide_msgs.keys import Keys  # noqa: E402
 from svp.planner import Planner  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402

@@ -31,9 +31,9 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from guide_agent.dialogue import wait_for_token  # noqa: E402
+from guide_agent.dialogue.scripted import wait_for_token  # noqa: E402
+from guide_agent.net.transport import ZenohOptions, free_port, open_session  # noqa: E402
 from guide_agent.ros2.isolation import loopback_argv, ros_env  # noqa: E402
-from guide_agent.transport import ZenohOptions, free_port, open_session  # noqa: E402
 from guide_msgs.keys import SIM, Keys  # noqa: E402
 from guide_msgs.messages import NavGoal  # noqa: E402
 

@@ -63,17 +63,17 @@ MODULES: dict[str, list[str]] = {  # quickest first: with -x a killed mutant end
         "tests/svp/test_planner.py",
     ],
     "svp/search.py": ["tests/svp/test_search.py", "tests/svp/test_planner.py"],
-    "guide_agent/ledger.py": ["tests/guide_agent/test_ledger.py"],
+    "guide_agent/task/ledger.py": ["tests/guide_agent/task/test_ledger.py"],
     "guide_agent/places.py": [
         "tests/guide_agent/test_places.py",
-        "tests/guide_agent/test_place_words.py",
+        "tests/guide_agent/task/test_place_words.py",
     ],
     "guide_agent/kiosk/auth.py": [
-        "tests/guide_agent/test_kiosk_auth.py",
-        "tests/guide_agent/test_kiosk_web.py",
+        "tests/guide_agent/kiosk/test_kiosk_auth.py",
+        "tests/guide_agent/kiosk/test_kiosk_web.py",
     ],
-    "guide_agent/delivery.py": [
-        "tests/guide_agent/test_delivery.py",
+    "guide_agent/net/delivery.py": [
+        "tests/guide_agent/net/test_delivery.py",
         "-k",
         "outage_is_recovered or twice or connects_after or live_only",
     ],

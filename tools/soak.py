@@ -37,9 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import zenoh  # noqa: E402
 
-from guide_agent.delivery import reliable_publisher, reliable_subscriber  # noqa: E402
-from guide_agent.dialogue import wait_for_token  # noqa: E402
-from guide_agent.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
+from guide_agent.dialogue.scripted import wait_for_token  # noqa: E402
+from guide_agent.net.delivery import reliable_publisher, reliable_subscriber  # noqa: E402
+from guide_agent.net.transport import ZenohOptions, decode, free_port, open_session  # noqa: E402
 from guide_msgs.keys import AGENT, DIALOGUE, SIM, Keys  # noqa: E402
 from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer  # noqa: E402
 from svp.errors import SvpError  # noqa: E402

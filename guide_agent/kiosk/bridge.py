@@ -9,7 +9,7 @@ Holds the tokens ``alive/dialogue`` (the agent watches its dialogue: while the k
 its visitors' tasks go on, whether their pages are open or not) and ``alive/kiosk``.
 
 Delivery (docs/interfaces.md): requests and answers go out through AdvancedPublishers and the
-robot's words, phases and results come in through AdvancedSubscribers (guide_agent/delivery.py;
+robot's words, phases and results come in through AdvancedSubscribers (guide_agent/net/delivery.py;
 live only: no history from before the kiosk started), so a link that drops for a few seconds
 loses none of them; what only the operator sees comes through plain subscribers.
 
@@ -28,10 +28,10 @@ from typing import Any, TypeVar
 import zenoh
 from pydantic import BaseModel
 
-from guide_agent.delivery import LIVE_ONLY, reliable_publisher, reliable_subscriber
 from guide_agent.kiosk.desk import Desk
 from guide_agent.kiosk.watch import Watch
-from guide_agent.transport import decode, undeclare_all
+from guide_agent.net.delivery import LIVE_ONLY, reliable_publisher, reliable_subscriber
+from guide_agent.net.transport import decode, undeclare_all
 from guide_msgs.keys import AGENT, DIALOGUE, KIOSK, Keys
 from guide_msgs.messages import (
     GuidanceRequest,

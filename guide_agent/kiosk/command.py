@@ -15,9 +15,9 @@ from guide_agent.kiosk.desk import RESET_AFTER_S, TASK_TIMEOUT_S
 from guide_agent.kiosk.floorplan import FloorMap
 from guide_agent.kiosk.server import KioskServer
 from guide_agent.kiosk.suggest import Places
-from guide_agent.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.transport import open_session
 from guide_agent.signals import stop_on_signals
-from guide_agent.transport import open_session
 from guide_msgs.keys import Keys
 from svp.errors import SvpError
 from svp.scenario import Scenario, load_scenario

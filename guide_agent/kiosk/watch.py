@@ -16,7 +16,6 @@ from collections import deque
 from collections.abc import Callable
 from typing import Protocol
 
-from guide_agent.dialogue import format_utterance
 from guide_agent.kiosk.floorplan import FloorMap
 from guide_agent.kiosk.models import (
     EventKind,
@@ -33,6 +32,7 @@ from guide_agent.kiosk.models import (
     WorldOut,
 )
 from guide_agent.kiosk.suggest import Places
+from guide_agent.timeline import format_utterance
 from guide_msgs.messages import (
     GuidanceRequest,
     HumanState,

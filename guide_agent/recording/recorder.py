@@ -44,6 +44,7 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
 from pydantic import BaseModel
 from pydantic_core import from_json
 
+from guide_agent.net.transport import one_line
 from guide_agent.recording.channels import (
     MALFORMED_PAYLOAD_CHARS,
     MalformedSample,
@@ -54,7 +55,6 @@ from guide_agent.recording.channels import (
 )
 from guide_agent.recording.files import file_name
 from guide_agent.recording.scene import building_scene, pose_in_frame
-from guide_agent.transport import one_line
 from guide_msgs.keys import Keys
 from guide_msgs.messages import (
     GuidanceRequest,

@@ -41,7 +41,8 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from guide_agent.delivery import LIVE_ONLY, reliable_subscriber
+from guide_agent.net.delivery import LIVE_ONLY, reliable_subscriber
+from guide_agent.net.transport import decode, undeclare_all
 from guide_agent.ros2 import convert
 from guide_agent.ros2.markers import plan_markers, route_markers
 from guide_agent.ros2.tracking import (
@@ -53,7 +54,6 @@ from guide_agent.ros2.tracking import (
     VisitorFix,
     VisitorTrack,
 )
-from guide_agent.transport import decode, undeclare_all
 from guide_msgs.keys import SIM, Keys
 from guide_msgs.messages import (
     GestureCancel,

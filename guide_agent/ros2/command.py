@@ -12,10 +12,10 @@ import os
 
 from pydantic import ValidationError
 
-from guide_agent.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.transport import open_session
 from guide_agent.signals import stop_on_signals
 from guide_agent.sim.config import load_scenario_or_fail
-from guide_agent.transport import open_session
 from guide_msgs.keys import Keys
 from svp.errors import condense
 

@@ -9,12 +9,12 @@ import argparse
 
 from pydantic import ValidationError
 
-from guide_agent.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
+from guide_agent.net.transport import open_session
 from guide_agent.signals import stop_on_signals
 from guide_agent.sim.config import WorldConfig, load_navgrid, load_scenario_or_fail
 from guide_agent.sim.motion import FollowPolicy
 from guide_agent.sim.node import World
-from guide_agent.transport import open_session
 from guide_msgs.keys import Keys
 from svp.errors import SvpError, condense
 from svp.models import Point2

@@ -20,10 +20,10 @@ from typing import Any
 
 import zenoh
 
-from guide_agent.delivery import LIVE_ONLY, reliable_subscriber
+from guide_agent.net.delivery import LIVE_ONLY, reliable_subscriber
+from guide_agent.net.transport import decode, undeclare_all
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.world import INCOMING_TYPES, Incoming, Outgoing, SimWorld, Topic
-from guide_agent.transport import decode, undeclare_all
 from guide_msgs.keys import SIM, Keys
 from guide_msgs.messages import (
     GestureCancel,

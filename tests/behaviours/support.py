@@ -1,7 +1,7 @@
 """Test support: the desk scene and its planner, and for the behaviour tests a scripted peer
 playing navigation, gestures and perception and a harness that ticks one behaviour (or a small
 tree) on an in-memory port: no sockets (the agent's Zenoh helpers are in
-``tests/guide_agent/net.py``). The fixtures are in ``tests/conftest.py``."""
+``tests/guide_agent/loopback.py``). The fixtures are in ``tests/conftest.py``."""
 
 from __future__ import annotations
 
@@ -18,9 +18,9 @@ import pytest
 from py_trees.common import Status
 
 from behaviours.base import TaskContext
+from behaviours.decorators import WorldTimeout
 from behaviours.perception import WorldToBlackboard
 from behaviours.port import InMemoryPort, Outbound
-from behaviours.timeout import Timeout
 from guide_msgs.messages import (
     GestureState,
     GuidanceRequest,
@@ -252,9 +252,9 @@ class Harness:
 
     def within(
         self, child: py_trees.behaviour.Behaviour, duration_s: float, reason: str, **kw: Any
-    ) -> Timeout:
-        """``child`` under the task's Timeout decorator (world seconds unless told otherwise)."""
-        return Timeout(
+    ) -> WorldTimeout:
+        """``child`` under the task's WorldTimeout (world seconds unless told otherwise)."""
+        return WorldTimeout(
             f"Within {duration_s:g} s", child=child, duration_s=duration_s, reason=reason, **kw
         )
 

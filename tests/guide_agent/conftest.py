@@ -20,8 +20,8 @@ import pytest
 import zenoh
 from pydantic_core import from_json
 
-from guide_agent.options import LEAF_LISTEN
-from guide_agent.transport import ZenohOptions, free_port, open_session
+from guide_agent.net.options import LEAF_LISTEN
+from guide_agent.net.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import Keys
 from svp.navgrid import NavGrid
 from svp.scenario import Scenario, load_scenario
@@ -158,7 +158,9 @@ class Recorder:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)[len(self.keys.prefix) + 1 :]
         try:
-            data = from_json(sample.payload.to_bytes())  # not json's: see tests/guide_agent/net.py
+            data = from_json(
+                sample.payload.to_bytes()
+            )  # not json's: see tests/guide_agent/loopback.py
         except ValueError:  # junk, or nested deeper than its limit
             data = sample.payload.to_bytes()
         with self._cond:
@@ -213,8 +215,8 @@ class TaskSystem:
         world_config: Any,
         agent_config: Any,
     ) -> None:
-        from guide_agent.agent import GuideAgent
         from guide_agent.sim.node import World
+        from guide_agent.task.agent import GuideAgent
 
         self.net = net
         self.keys = keys
@@ -247,7 +249,7 @@ class TaskSystem:
         timeout_s: float = 30.0,
     ) -> list[Any]:
         """Ask for each destination in turn; the TaskResults (fewer on timeout)."""
-        from guide_agent.dialogue import ScriptedDialogue
+        from guide_agent.dialogue.scripted import ScriptedDialogue
 
         dialogue = ScriptedDialogue(
             session=self.net.session(),

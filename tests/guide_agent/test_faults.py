@@ -18,18 +18,18 @@ from typing import Any
 
 import pytest
 
-from guide_agent.agent import GuideAgent
-from guide_agent.config import AgentConfig
-from guide_agent.dialogue import ScriptedDialogue, wait_for_token
+from guide_agent.dialogue.scripted import ScriptedDialogue, wait_for_token
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.node import World
+from guide_agent.task.agent import GuideAgent
+from guide_agent.task.config import AgentConfig
 from guide_msgs.keys import SIM, Keys
 from svp.models import PlanRequest, PlanResult, Point2
 from svp.planner import Planner
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
-from tests.guide_agent.net import Net, Recorder
-from tests.guide_agent.test_agent import TIME_SCALE, System, acts, agent_alive, near
+from tests.guide_agent.loopback import Net, Recorder
+from tests.guide_agent.task.test_agent import TIME_SCALE, System, acts, agent_alive, near
 
 #: Silence is never what ends a task here (1000 world s = 50 wall s at x20).
 NO_SILENCE = {"perception_lost_s": 1000.0}

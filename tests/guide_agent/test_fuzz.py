@@ -38,7 +38,7 @@ from pydantic_core import from_json
 from guide_msgs.messages import GuidanceRequest
 from tests.behaviours.scenes import BASE_XY, VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
-from tests.guide_agent.test_agent import System, agent_alive
+from tests.guide_agent.task.test_agent import System, agent_alive
 
 EXAMPLES = 1000
 
@@ -511,7 +511,7 @@ def rejections(caplog: pytest.LogCaptureFixture, model: str, key_part: str) -> l
     return [
         r
         for r in caplog.records
-        if r.name == "guide_agent.transport"
+        if r.name == "guide_agent.net.transport"
         and r.threadName != "sim-world"  # the sim decodes requests too, for its own use
         and r.getMessage().startswith(f"dropped malformed {model} on ")
         and key_part in r.getMessage()
@@ -531,7 +531,7 @@ def as_recorded(payload: Any) -> str:
     """A payload as the test's recorder keeps it (its JSON, or None), comparable and hashable."""
     if isinstance(payload, bytes):
         try:
-            payload = from_json(payload)  # the recorder's parser (tests/guide_agent/net.py)
+            payload = from_json(payload)  # the recorder's parser (tests/guide_agent/loopback.py)
         except ValueError:
             payload = None
     try:
@@ -604,7 +604,7 @@ def test_fuzzed_payloads_are_dropped_one_log_line_each_and_the_agent_serves_on(
     assert until_quiet(lambda: sum(as_recorded(d) in sent for d in s.recorder.on(suffix)))
 
     if key_name == "dialogue_request":  # valid requests were answered, once each
-        # (a request_id sent twice is one request: guide_agent/ledger.py)
+        # (a request_id sent twice is one request: guide_agent/task/ledger.py)
         asked = {c.message["request_id"] for c in cases if c.valid}
         assert s.recorder.wait_for(
             lambda rec: len(rec.on("task/result")) >= len(asked), guard_s=20.0

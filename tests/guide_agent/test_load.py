@@ -12,12 +12,12 @@ from functools import partial
 import pytest
 import zenoh
 
-from guide_agent.transport import decode
+from guide_agent.net.transport import decode
 from guide_msgs.keys import DIALOGUE, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 from tests.behaviours.scenes import BASE_XY
 from tests.behaviours.support import Desk, shared_desk
-from tests.guide_agent.test_agent import System, agent_alive, near
+from tests.guide_agent.task.test_agent import System, agent_alive, near
 
 CLIENTS = 4
 PER_CLIENT = 25

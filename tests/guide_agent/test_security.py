@@ -22,19 +22,19 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from guide_agent.agent import GuideAgent
-from guide_agent.config import AgentConfig
-from guide_agent.dialogue import ScriptedDialogue, wait_for_token
+from guide_agent.dialogue.scripted import ScriptedDialogue, wait_for_token
+from guide_agent.net.transport import ZenohOptions, free_port, open_session
 from guide_agent.sim.config import WorldConfig
 from guide_agent.sim.node import World
-from guide_agent.transport import ZenohOptions, free_port, open_session
+from guide_agent.task.agent import GuideAgent
+from guide_agent.task.config import AgentConfig
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, VisitorAnswer
 from svp.models import Point2
 from tests.behaviours.scenes import VISITOR_XY
 from tests.behaviours.support import Desk, shared_desk
-from tests.guide_agent.net import Recorder
-from tests.guide_agent.test_agent import TIME_SCALE, System, agent_alive
+from tests.guide_agent.loopback import Recorder
+from tests.guide_agent.task.test_agent import TIME_SCALE, System, agent_alive
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,8 @@ from typing import Any
 
 import zenoh
 
-from guide_agent.dialogue import wait_for_token
-from guide_agent.transport import ZenohOptions, free_port, open_session
+from guide_agent.dialogue.scripted import wait_for_token
+from guide_agent.net.transport import ZenohOptions, free_port, open_session
 from guide_msgs.keys import AGENT, SIM, Keys
 
 ROBOT_NODE = Path(__file__).with_name("robot_node.py")

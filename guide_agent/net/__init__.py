@@ -1,0 +1,1 @@
+"""Zenoh plumbing: sessions, reliable delivery, the bus the agent talks through, peers."""

@@ -1,0 +1,1 @@
+"""The guiding task: the agent, its behaviour tree, the result ledger and the plan service."""
