@@ -131,7 +131,7 @@ class TaskContext:
     planner: PlannerApi
     executor: Executor
     namespace: str
-    report: Callable[[TaskResult], None]
+    report: Callable[[TaskResult], object]
     phase_changed: Callable[[], None] = lambda: None
     time_scale: float = 1.0
     guide_model: GuideModel | None = None

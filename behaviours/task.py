@@ -19,9 +19,15 @@ log = logging.getLogger(__name__)
 
 
 class RequestSource(Protocol):
-    """Where TakeRequest finds the next request to serve (the agent's intake queue)."""
+    """Where TakeRequest finds the next request to serve (the agent's intake)."""
 
-    def pop(self) -> GuidanceRequest | None: ...
+    def pop(self) -> GuidanceRequest | None:
+        """The next request, now in service (None: none waits)."""
+        ...
+
+    def idle(self) -> None:
+        """The task before has ended: no request is in service until the next pop."""
+        ...
 
 
 class TakeRequest(TaskBehaviour):
@@ -35,6 +41,7 @@ class TakeRequest(TaskBehaviour):
         self.queue = queue
 
     def initialise(self) -> None:
+        self.queue.idle()
         for key in TASK_KEYS:
             self.bb.set(key, None)
         self.set_phase("idle", "waiting for a request")
@@ -181,8 +188,8 @@ class ChooseVisibleFallback(TaskBehaviour):
 
 
 class FinishTask(TaskBehaviour):
-    """Publish the one TaskResult of the current request (through the context's ``report``,
-    which enforces exactly-once) and mark the phase ``done``."""
+    """Publish the one TaskResult of the current request (through the context's ``report``: the
+    result ledger, which enforces exactly-once) and mark the phase ``done``."""
 
     READS = ("request", "plan", "seen")
     WRITES = (*PHASES, *FAILS)

@@ -1,5 +1,7 @@
 """The agent's Zenoh bus: the behaviours' :class:`behaviours.port.WorldPort` over Zenoh, plus the
-guidance-request intake and the agent's own publishing (results, status).
+guidance-request intake and the agent's own publishing (results, status). Every declaration the
+agent makes goes through it (the plan queryable and the peers' liveliness subscriber too), so
+one :meth:`Bus.close` releases them all.
 
 Behaviours never block a tick, so nothing here waits. Where only the latest samples matter
 (navigation, perception, gestures, answers) the Zenoh callback decodes each sample as it comes
@@ -162,10 +164,16 @@ class Bus:
         self._inboxes: list[Inbox[BaseModel]] = []
         self._reports: list[Inbox[BaseModel]] = []
         self.requests: Inbox[GuidanceRequest] | None = None
+        self._declared: list[Any] = []  # wake subscribers, tokens, queryables, watchers
 
-    def open(self) -> None:
-        """Declare the subscriptions (the house's ``setup`` step for the whole agent)."""
+    def open(self, *, on_arrival: Callable[[], None] | None = None) -> None:
+        """Declare the subscriptions (the house's ``setup`` step for the whole agent).
+        ``on_arrival`` is called on a Zenoh thread when a request or an answer arrives (to
+        tick at once rather than at the next period)."""
         s, k = self.session, self.keys
+        if on_arrival is not None:
+            for key in (k.dialogue_request, k.dialogue_answer):
+                self._declared.append(s.declare_subscriber(key, lambda _s: on_arrival()))
         self._reports = [
             Inbox(session=s, key=k.nav_state, model=NavState),
             Inbox(session=s, key=k.humans, model=HumanState),
@@ -260,7 +268,34 @@ class Bus:
         # truthy): its ``matching`` field is the answer
         return bool(getattr(self._publisher(key).matching_status, "matching", False))
 
+    def announce(self, component: str) -> None:
+        """Hold ``component``'s liveliness token (``alive/{component}``) until :meth:`close`."""
+        self._declared.append(self.session.liveliness().declare_token(self.keys.alive(component)))
+
+    def queryable(self, key: str, handler: Callable[[zenoh.Query], None]) -> Any:
+        """Declare a queryable on ``key``; :meth:`undeclare` it, or :meth:`close` does."""
+        declared = self.session.declare_queryable(key, handler)
+        self._declared.append(declared)
+        return declared
+
+    def liveliness_watch(self, key: str, handler: Callable[[zenoh.Sample], None]) -> Any:
+        """Subscribe to the liveliness tokens under ``key``, those already declared too."""
+        declared = self.session.liveliness().declare_subscriber(key, handler, history=True)
+        self._declared.append(declared)
+        return declared
+
+    def undeclare(self, declared: Any) -> None:
+        """Undeclare one declaration made here (a closed session has nothing left to undo)."""
+        if declared in self._declared:
+            self._declared.remove(declared)
+        try:
+            declared.undeclare()
+        except Exception as exc:
+            log.debug("undeclare failed: %s", exc)
+
     def close(self) -> None:
+        for declared in reversed(list(self._declared)):
+            self.undeclare(declared)
         for inbox in self._inboxes:
             inbox.close()
         self._inboxes.clear()

@@ -92,4 +92,5 @@ def reliable_subscriber(
         handler,
         history=_history(config),
         recovery=zx.RecoveryConfig(periodic_queries=None, heartbeat=True),
+        subscriber_detection=True,
     )

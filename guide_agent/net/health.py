@@ -19,6 +19,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import zenoh
 
@@ -45,13 +46,13 @@ class PeerWatch:
     def __init__(
         self,
         *,
-        session: zenoh.Session,
+        watch: Callable[[str, Callable[[zenoh.Sample], None]], Any],
         keys: Keys,
         on_change: Callable[[], None] = lambda: None,
         clock: Callable[[], float] = time.monotonic,
         grace_s: Mapping[str, float] | None = None,
     ) -> None:
-        self.session = session
+        self.watch = watch
         self.keys = keys
         self.on_change = on_change
         self.clock = clock
@@ -63,13 +64,12 @@ class PeerWatch:
         #: past absences longer than the component's grace (deaths), per component
         self._deaths: dict[str, int] = {}
         self._events: list[PeerEvent] = []
-        self._sub: zenoh.Subscriber[None] | None = None
+        self._sub: Any = None
 
     def start(self) -> None:
+        """Subscribe to the tokens (through ``watch``: ``Bus.liveliness_watch``, with history)."""
         if self._sub is None:
-            self._sub = self.session.liveliness().declare_subscriber(
-                self.keys.alive_any, self._on_sample, history=True
-            )
+            self._sub = self.watch(self.keys.alive_any, self._on_sample)
 
     def stop(self) -> None:
         if self._sub is not None:

@@ -37,21 +37,30 @@ from py_trees.common import Status
 
 from behaviours.base import PlannerApi, TaskContext
 from behaviours.planning import PlanWorkers
-from behaviours.task import Check
 from guide_agent.net.bus import Bus
 from guide_agent.net.health import PeerWatch
 from guide_agent.places import PlaceMatcher
 from guide_agent.task.config import AgentConfig
-from guide_agent.task.feed import TreeFeed
-from guide_agent.task.intake import RequestQueue
+from guide_agent.task.feed import PhaseFeed, StatusLog, TreeFeed
+from guide_agent.task.intake import Intake
 from guide_agent.task.ledger import ResultLedger
 from guide_agent.task.plan_service import PlanService, served_resolutions_m
 from guide_agent.task.tree import build_tree, render
 from guide_msgs.keys import AGENT, Keys
-from guide_msgs.messages import GuidanceRequest, TaskResult, TaskStatus, Utterance
+from guide_msgs.messages import TaskResult, Utterance
 from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
+
+#: Why the requests still owed a result end when the agent stops.
+STOPPED = "the agent stopped"
+
+
+def apology(result: TaskResult) -> Utterance:
+    """What the visitor hears when their request ends without the task: the result's reason."""
+    reason = result.reason or ""
+    text = f"Sorry: {reason}{'' if reason.endswith(('.', '?', '!')) else '.'}"
+    return Utterance(request_id=result.request_id, act="apologize", text=text[:2000])
 
 
 class GuideAgent:
@@ -76,25 +85,30 @@ class GuideAgent:
         self.planner = planner
         self.config = config or AgentConfig()
         self.bus = Bus(session=session, keys=keys)
-        self.queue = RequestQueue(self.config.queue_size)
-        self.places = PlaceMatcher.from_scenario(scenario)  # what visitors call destinations
         self._plan_executor = PlanWorkers(name="agent-plan")
         self._wake = threading.Event()  # a request, an answer or a peer change: tick now
         self.peers = PeerWatch(
-            session=session,
+            watch=self.bus.liveliness_watch,
             keys=keys,
             on_change=self._wake.set,
             grace_s={c: g / self.config.time_scale for c, g in self.config.peer_grace_s.items()},
         )
         self.plan_service = PlanService(
-            session=session,
+            declare=self.bus.queryable,
             keys=keys,
             planner=planner,
             resolutions_m=served_resolutions_m(scenario, self.config.params),
             plan_timeout_s=self.config.plan_timeout_s,
         )
         self.ledger = ResultLedger(
-            send=self._send_result, apologize=self._apologize, path=ledger_path
+            send=lambda r: self.bus.put(keys.task_result, r),
+            apologize=lambda r: self.bus.put(keys.dialogue_say, apology(r)),
+            path=ledger_path,
+        )
+        self.intake = Intake(
+            capacity=self.config.queue_size,
+            ledger=self.ledger,
+            places=PlaceMatcher.from_scenario(scenario),  # what visitors call destinations
         )
         self._namespace = f"/guide_agent_{uuid.uuid4().hex[:8]}"
         self.ctx = TaskContext(
@@ -103,16 +117,21 @@ class GuideAgent:
             planner=planner,
             executor=self._plan_executor,
             namespace=self._namespace,
-            report=self._report,
-            phase_changed=self._publish_phase,
+            report=self.ledger.report,
+            phase_changed=lambda: self.phase_feed.update(),
             time_scale=self.config.time_scale,
             guide_model=self.config.guide_model,
             params=self.config.params,
             peers=self.peers,
             navigation_peer=self.config.navigation_peer,
         )
-        self.root = build_tree(config=self.config, queue=self.queue)
+        self.root = build_tree(config=self.config, queue=self.intake)
         self.tree = py_trees.trees.BehaviourTree(self.root)
+        # the per-tick chores, as py_trees_ros does them: before, pull Zenoh and take in new
+        # requests; after, log what changed, publish the phase and the tree
+        self.tree.add_pre_tick_handler(lambda _tree: self._before_tick())
+        self.tree.add_post_tick_handler(lambda _tree: self._after_tick())
+        self.tree.visitors.append(StatusLog())
         # the context reaches every behaviour here (py_trees_ros hands its node the same way);
         # no timeout: it only attaches blackboard clients, and a timeout needs the main thread
         self.tree.setup(ctx=self.ctx)
@@ -120,17 +139,14 @@ class GuideAgent:
         self.tree_feed = TreeFeed(
             root=self.root, publish=lambda t: self.bus.put(self.keys.task_tree, t)
         )
-        self._bb = py_trees.blackboard.Client(name="agent", namespace=self._namespace)
-        for key in ("request", "phase", "phase_detail"):
-            self._bb.register_key(key=key, access=py_trees.common.Access.READ)
-        self._in_service: GuidanceRequest | None = None
-        self._reported = False
-        self._last_phase: tuple[str | None, str] | None = None
-        self._statuses: dict[str, Status] = {}
+        self.phase_feed = PhaseFeed(
+            root=self.root,
+            namespace=self._namespace,
+            in_service=lambda: self.ledger.in_service,
+            publish=lambda status: self.bus.put(self.keys.task_status, status),
+        )
         self._stop = threading.Event()
-        self._wake_subs: list[zenoh.Subscriber[None]] = []
         self._thread: threading.Thread | None = None
-        self._token: zenoh.LivelinessToken | None = None
         #: wall seconds between consecutive tick starts and tick durations (for benchmarks)
         self.tick_periods_s: deque[float] = deque(maxlen=100_000)
         self.tick_durations_s: deque[float] = deque(maxlen=100_000)
@@ -146,15 +162,13 @@ class GuideAgent:
         """Declare subscriptions, the queryable and the liveliness token; start ticking."""
         if self._thread is not None:
             return
-        self.bus.open()
+        self.bus.open(on_arrival=self._wake.set)  # a request or an answer: tick now
         recovered = self.ledger.recover()  # requests a previous run died serving
         if recovered:
             log.warning("answered %d request(s) left by a previous run: failed", recovered)
-        for key in (self.keys.dialogue_request, self.keys.dialogue_answer):
-            self._wake_subs.append(self.session.declare_subscriber(key, self._on_wake))
         self.plan_service.start()
         self.peers.start()
-        self._token = self.session.liveliness().declare_token(self.keys.alive(AGENT))
+        self.bus.announce(AGENT)
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="agent-tick", daemon=True)
         self._thread.start()
@@ -168,30 +182,17 @@ class GuideAgent:
         self._wake.set()
         self._thread.join(timeout=5.0)
         self._thread = None
-        for sub in self._wake_subs:
-            sub.undeclare()
-        self._wake_subs.clear()
         try:
             self.root.stop(Status.INVALID)  # pre-empts running behaviours: NavCancel etc.
         except Exception:
             log.exception("stopping the tree")
-        if self._in_service is not None and not self._reported:
-            self.ledger.finish(
-                TaskResult(
-                    request_id=self._in_service.request_id,
-                    outcome="failed",
-                    reason="the agent stopped",
-                ),
-                apologize=True,
-            )
+        self.ledger.end_service(STOPPED)
         assert self.bus.requests is not None
         arrived = [r for r in self.bus.requests.drain() if self.ledger.accept(r)]
-        for request in [*self.queue.drain(), *arrived]:
-            self.ledger.reject(request, "the agent stopped")
+        self.intake.reject_all(STOPPED)
+        for request in arrived:
+            self.ledger.reject(request, STOPPED)
         self.plan_service.close()
-        if self._token is not None:
-            self._token.undeclare()
-            self._token = None
         self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
         self.bus.close()
@@ -208,10 +209,6 @@ class GuideAgent:
         return render(self.root)
 
     # --- the tick ---------------------------------------------------------------------------
-
-    def _on_wake(self, _sample: zenoh.Sample) -> None:
-        """Zenoh thread: a request or an answer should not wait for the next tick."""
-        self._wake.set()
 
     def _loop(self) -> None:
         period = self.config.tick_period_s
@@ -230,171 +227,30 @@ class GuideAgent:
                 next_at = time.monotonic()  # the early tick restarts the period
 
     def tick_once(self) -> None:
-        """One tick: pull Zenoh, take new requests, tick the tree, publish phase changes.
-        An exception anywhere ends the task in service ``failed``, never the agent."""
+        """One tick of the tree, with its chores before and after (its tick handlers). An
+        exception anywhere ends the task in service ``failed``, never the agent."""
         try:
-            self.bus.poll()
-            self._intake()
             self.tree.tick()
-            self._log_status_changes()
-            self._follow_service()
-            self._publish_phase()
-            self.tree_feed.update(self._in_service.request_id if self._in_service else None)
         except Exception as exc:
             log.exception("tick failed")
-            try:
-                # a request the tree took in this very tick is in service too: it must not
-                # vanish with the tick (the safety net below runs only after a tick succeeds)
-                current = self._current_request()
-                if current is not None and current is not self._in_service:
-                    self._switch_service(current)
-            except Exception:
-                log.exception("finding the request in service after a failed tick")
             try:
                 self.root.stop(Status.INVALID)
             except Exception:
                 log.exception("stopping the tree after a failed tick")
-            if self._in_service is not None and not self._reported:
-                reason = f"internal error: {type(exc).__name__}: {exc}".splitlines()[0][:500]
-                self.ledger.finish(
-                    TaskResult(
-                        request_id=self._in_service.request_id, outcome="failed", reason=reason
-                    ),
-                    apologize=True,
-                )
-            self._in_service = None
+            # a request the tree took in this very tick is in service too (the intake told
+            # the ledger when it was taken): it does not vanish with the tick
+            self.ledger.end_service(f"internal error: {type(exc).__name__}: {exc}"[:500])
 
-    def _intake(self) -> None:
+    def _before_tick(self) -> None:
+        """Pull everything Zenoh brought since the last tick; take in new requests."""
+        self.bus.poll()
         assert self.bus.requests is not None
-        for request in self.bus.requests.drain():
-            if not self.ledger.accept(request):
-                continue  # one the ledger already knows: it has (or will have) its result
-            resolved = self._resolve_destination(request)
-            if resolved is None:
-                continue
-            request = resolved
-            # an idle robot takes the first request out of the queue at this very tick
-            idle_slot = 1 if self._current_request() is None else 0
-            if len(self.queue) >= self.queue.capacity + idle_slot:
-                self.ledger.reject(request, f"busy: {len(self.queue)} request(s) already waiting")
-                continue
-            self.queue.push(request)
-            log.info("queued %s (%d waiting)", request.request_id, len(self.queue))
+        self.intake.admit(self.bus.requests.drain())
 
-    def _resolve_destination(self, request: GuidanceRequest) -> GuidanceRequest | None:
-        """The request with its destination as a scenario destination name: a name as it is,
-        other words matched to the title and aliases (guide_agent/places.py). None when they
-        match no destination well enough, or several: then it is rejected, with the closest."""
-        match = self.places.match(request.destination)
-        if match.destination is None:
-            self.ledger.reject(request, match.reason())
-            return None
-        if match.destination == request.destination:
-            return request
-        best = match.best
-        log.info(
-            "request %s: %r taken as destination %s (%s, matched %r, score %.0f)",
-            request.request_id,
-            request.destination,
-            match.destination,
-            best.spoken if best else "",
-            best.word if best else "",
-            best.score if best else 0.0,
-        )
-        return request.model_copy(update={"destination": match.destination})
-
-    def _apologize(self, result: TaskResult) -> None:
-        """The visitor hears why their request ends (the ledger calls this before ``result``)."""
-        reason = result.reason or ""
-        self.bus.put(
-            self.keys.dialogue_say,
-            Utterance(
-                request_id=result.request_id,
-                act="apologize",
-                text=f"Sorry: {reason}{'' if reason.endswith(('.', '?', '!')) else '.'}"[:2000],
-            ),
-        )
-
-    def _send_result(self, result: TaskResult) -> None:
-        self.bus.put(self.keys.task_result, result)
-
-    def _report(self, result: TaskResult) -> None:
-        """The tree's one result for the request in service; a second one is a bug, dropped."""
-        current = self._current_request()
-        if current is None or current.request_id != result.request_id:
-            log.error("result for %s does not match the request in service", result.request_id)
-            return
-        if self._in_service is not current:
-            self._switch_service(current)
-        if self._reported:
-            log.error("second result for %s dropped", result.request_id)
-            return
-        self._reported = True
-        self.ledger.finish(result)
-
-    def _current_request(self) -> GuidanceRequest | None:
-        try:
-            request: GuidanceRequest | None = self._bb.get("request")
-        except KeyError:
-            return None
-        return request
-
-    def _switch_service(self, request: GuidanceRequest | None) -> None:
-        if self._in_service is not None and not self._reported:
-            self.ledger.finish(
-                TaskResult(
-                    request_id=self._in_service.request_id,
-                    outcome="failed",
-                    reason="internal error: the task ended without a result",
-                )
-            )
-        self._in_service, self._reported = request, False
-
-    def _follow_service(self) -> None:
-        """Safety net for exactly-once: a task that ends without a result gets ``failed``."""
-        current = self._current_request()
-        if current is not None and current is not self._in_service:
-            self._switch_service(current)
-        if self.root.status != Status.RUNNING and self._in_service is not None:
-            self._switch_service(None)
-
-    def _publish_phase(self) -> None:
-        try:
-            phase = self._bb.get("phase") or "idle"
-            detail = self._bb.get("phase_detail") or ""
-        except KeyError:
-            return
-        request = self._current_request()
-        request_id = request.request_id if request is not None and phase != "idle" else None
-        if (request_id, phase) == self._last_phase:
-            return
-        self._last_phase = (request_id, phase)
-        status = TaskStatus(
-            request_id=request_id, phase=phase, detail=detail, tree=self.tree_text()
-        )
-        self.bus.put(self.keys.task_status, status)
-        log.info(
-            "phase %s%s%s",
-            phase,
-            f" [{request_id}]" if request_id else "",
-            f": {detail}" if detail else "",
-        )
-
-    def _log_status_changes(self) -> None:
-        for node in self.root.iterate():
-            previous = self._statuses.get(node.name + str(node.id))
-            if previous == node.status:
-                continue
-            self._statuses[node.name + str(node.id)] = node.status
-            if node.status in (Status.SUCCESS, Status.FAILURE) and previous is not None:
-                # a failed Check only means a step is skipped or taken: not news
-                news = node.status == Status.FAILURE and not isinstance(node, Check)
-                level = logging.INFO if news else logging.DEBUG
-                log.log(
-                    level,
-                    "%s: %s -> %s%s",
-                    node.name,
-                    previous.name,
-                    node.status.name,
-                    f" ({node.feedback_message})" if node.feedback_message else "",
-                )
+    def _after_tick(self) -> None:
+        """Close a task that ended without a result; publish the phase and the tree (the
+        status log, a visitor, has run already)."""
+        if self.root.status != Status.RUNNING:  # the whole tree ended: nothing is in service
+            self.ledger.serve(None)
+        self.phase_feed.update()
+        self.tree_feed.update(self.ledger.in_service)

@@ -2,8 +2,9 @@
 one TaskResult, a request_id seen twice is one request, and no result goes out for a request
 that was never accepted or already has its result (docs/interfaces.md).
 
-The ledger decides whether a result may go out and sends it; the agent decides which result
-(the tree's, a rejection, a failure when the task breaks or the agent stops). With a ``path``
+The ledger alone decides whether a result may go out, and sends it. It also knows which request
+the task serves (:meth:`ResultLedger.serve`, told by the intake when the tree takes one), so a
+task that ends without its result, or is cut short, still gets one. With a ``path``
 it is a small sqlite database (the standard library's) that the agent writes before it acts:
 a request is recorded when accepted, its result when sent. An agent that dies mid-task and is
 started again with the same file answers every request it still owed ``failed``, "the robot
@@ -33,6 +34,8 @@ log = logging.getLogger(__name__)
 RESTARTED = "the robot restarted"
 #: Finished requests remembered (for deduplication) once the ledger grows past this.
 FINISHED_KEPT = 100_000
+#: Why a task that ended without a result (a bug in the tree) ends.
+NO_RESULT = "internal error: the task ended without a result"
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS requests (
@@ -88,6 +91,7 @@ class ResultLedger:
             raise LedgerError(f"cannot use the result ledger {path}: {exc}") from exc
         #: the latest results sent (bounded: the agent runs for days)
         self.results: deque[TaskResult] = deque(maxlen=results_kept)
+        self._in_service: str | None = None
 
     def close(self) -> None:
         with self._lock:
@@ -164,6 +168,38 @@ class ResultLedger:
             f" ({result.reason})" if result.reason else "",
         )
         return True
+
+    # --- the request in service ---------------------------------------------------------
+
+    @property
+    def in_service(self) -> str | None:
+        """The request_id of the request the task serves now (None: waiting for one)."""
+        return self._in_service
+
+    def serve(self, request_id: str | None) -> None:
+        """The task now serves ``request_id`` (None: none). The one it served before, if it
+        is still owed its result, ends ``failed``: a task that ends must have said how."""
+        previous, self._in_service = self._in_service, request_id
+        if previous is not None and previous != request_id and self.owes(previous):
+            self.finish(TaskResult(request_id=previous, outcome="failed", reason=NO_RESULT))
+
+    def report(self, result: TaskResult) -> bool:
+        """The task's one result for the request in service (sent, as :meth:`finish`). False,
+        logged and nothing sent, for a result of another request: a bug in the tree."""
+        if result.request_id != self._in_service:
+            log.error("result for %s dropped: it is not the request in service", result.request_id)
+            return False
+        return self.finish(result)
+
+    def end_service(self, reason: str) -> bool:
+        """Cut the task in service short: its request, if still owed, ends ``failed`` with
+        ``reason``, the visitor hearing why; nothing is in service after. Returns whether a
+        result went out."""
+        request_id, self._in_service = self._in_service, None
+        if request_id is None or not self.owes(request_id):
+            return False
+        result = TaskResult(request_id=request_id, outcome="failed", reason=reason)
+        return self.finish(result, apologize=True)
 
     def reject(self, request: GuidanceRequest, reason: str) -> bool:
         """Answer an accepted request ``rejected`` with ``reason``, apologizing: its one result."""

@@ -10,9 +10,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FuturesTimeout
+from typing import Any
 
 import zenoh
 from pydantic import ValidationError
@@ -48,14 +49,14 @@ class PlanService:
     def __init__(
         self,
         *,
-        session: zenoh.Session,
+        declare: Callable[[str, Callable[[zenoh.Query], None]], Any],
         keys: Keys,
         planner: PlannerApi,
         resolutions_m: Sequence[float],
         plan_timeout_s: float,
         max_pending: int = MAX_PENDING_QUERIES,
     ) -> None:
-        self.session = session
+        self.declare = declare
         self.keys = keys
         self.planner = planner
         self.resolutions_m = tuple(resolutions_m)
@@ -65,12 +66,12 @@ class PlanService:
         self._planner_workers = PlanWorkers(name="svp-query-plan")
         self._pending = 0
         self._pending_lock = threading.Lock()
-        self._queryable: zenoh.Queryable[None] | None = None
+        self._queryable: Any = None
 
     def start(self) -> None:
         """Declare the queryable."""
         if self._queryable is None:
-            self._queryable = self.session.declare_queryable(self.keys.svp_plan, self._on_query)
+            self._queryable = self.declare(self.keys.svp_plan, self._on_query)
 
     def close(self, *, drain_s: float = 1.0) -> None:
         """Undeclare the queryable and drop the queries still waiting; wait up to ``drain_s``

@@ -408,8 +408,15 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
             if button.is_visible():
                 button.click()
         time.sleep(0.1)
-    expect(route_map).to_be_visible()
     page.screenshot(animations="disabled", path=str(tmp_path / "kiosk-route.png"))
+    assert route_map.is_visible(), (  # what the visitor saw, and what the robot did
+        page.get_by_role("log").inner_text(),
+        [
+            f"{u['act']}{' (route)' if u.get('route') else ''}: {u['text'][:90]}"
+            for u in r.system.recorder.on("dialogue/say")
+        ],
+        r.system.recorder.on("task/result"),
+    )
     [said] = [u for u in r.system.recorder.on("dialogue/say") if u["act"] == "route"]
     assert said["route"] is not None
     expect(page.get_by_role("log")).to_contain_text(said["text"])  # said before it is shown

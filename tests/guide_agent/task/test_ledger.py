@@ -233,3 +233,55 @@ def test_a_ledger_in_folders_that_do_not_exist_yet_makes_them(tmp_path: Path) ->
     assert ledger.accept(_request("first"))
     ledger.close()
     assert path.is_file()
+
+
+def test_a_task_that_ends_without_its_result_still_gets_one(
+    ledger: ResultLedger, outbox: Outbox
+) -> None:
+    """The intake tells the ledger which request is in service; when the next one is taken,
+    or the task goes idle, one still owed its result ends failed: never none."""
+    from guide_agent.task.ledger import NO_RESULT
+
+    for rid in ("r1", "r2", "r3"):
+        assert ledger.accept(_request(rid))
+    ledger.serve("r1")
+    assert ledger.report(_result("r1"))  # r1 told its own result
+    ledger.serve("r2")  # r1 has it: nothing more for r1
+    ledger.serve(None)  # r2's task ended saying nothing
+    ledger.serve("r3")
+    ledger.serve("r3")  # the same task again: nothing
+    assert [(r.request_id, r.outcome, r.reason) for r in outbox.results()] == [
+        ("r1", "succeeded", None),
+        ("r2", "failed", NO_RESULT),
+    ]
+    assert ledger.owes("r3") and ledger.in_service == "r3"
+
+
+def test_only_the_request_in_service_takes_the_task_s_result(
+    ledger: ResultLedger, outbox: Outbox, caplog: pytest.LogCaptureFixture
+) -> None:
+    for rid in ("r1", "r2"):
+        assert ledger.accept(_request(rid))
+    ledger.serve("r1")
+    with caplog.at_level(logging.ERROR, logger="guide_agent.task.ledger"):
+        assert not ledger.report(_result("r2"))  # r2 waits in the queue: not the task's
+        assert ledger.report(_result("r1"))
+        assert not ledger.report(_result("r1", "failed"))  # a second result
+    assert [r.request_id for r in outbox.results()] == ["r1"]
+    assert ledger.owes("r2")
+    assert any("not the request in service" in r.getMessage() for r in caplog.records)
+
+
+def test_a_task_cut_short_ends_failed_with_an_apology_once(
+    ledger: ResultLedger, outbox: Outbox
+) -> None:
+    assert ledger.accept(_request("r1"))
+    assert not ledger.end_service("the agent stopped")  # nothing in service yet
+    ledger.serve("r1")
+    assert ledger.end_service("the agent stopped")
+    assert not ledger.end_service("the agent stopped")
+    assert [(kind, r.outcome, r.reason) for kind, r in outbox.sent] == [
+        ("sorry", "failed", "the agent stopped"),
+        ("result", "failed", "the agent stopped"),
+    ]
+    assert ledger.in_service is None

@@ -83,7 +83,7 @@ def test_agent_serves_a_typo_as_the_destination_it_matches(
     in_shops: Callable[[], TaskSystem], shops: Shops, caplog: pytest.LogCaptureFixture
 ) -> None:
     system = in_shops()
-    with caplog.at_level(logging.INFO, logger="guide_agent.task.agent"):
+    with caplog.at_level(logging.INFO, logger="guide_agent.task.intake"):
         [result] = system.ask(["bokshop"])  # sent as typed: the dialogue knows no scenario
     assert result.outcome == "succeeded", result.reason
     assert result.landmark == "west_sign"
