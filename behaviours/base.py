@@ -1,22 +1,6 @@
 """What every behaviour of the guide task shares: the context, the blackboard and the phases.
 
-Task data lives on a py-trees blackboard under a namespace of its own per agent (tests run
-several agents in one process, and the blackboard storage is global). Each behaviour registers
-only the keys it reads (READ) or writes (WRITE): ``READS``/``WRITES`` on its class, plus the
-``reads`` its caller names for the functions it is handed (a Check's predicate, a Say's words).
-
-The task's keys (``TASK_KEYS``, cleared when a request is taken) are: ``request``
-(GuidanceRequest), ``visitor`` (latest HumanState of the request's visitor), ``visitor_seen_at``
-(monotonic s), ``plan`` (PlanResult), ``guiding`` (whether the visitor must walk to the plan's
-placement, decided once when the plan arrives), ``landmark``/``route`` (what is pointed at now),
-``tried`` (landmarks pointed at without success), ``seen`` (the landmark the visitor saw),
-``failure`` (reason of the latest failure), ``retryable`` (whether re-planning may help),
-``phase``/``phase_detail`` (what a person watching sees), ``excluded`` (landmarks
-the next plan must not use), ``last_answer``, ``pointing_failure``, ``second_landmark``.
-
-The world's keys (``WORLD_KEYS``, written every tick by the first branch from the port):
-``nav_state``/``nav_state_at``, ``gestures`` (id -> GestureState), ``answers`` (TimedAnswer
-tuple) and ``next_answer_seq``.
+Task data lives on a py-trees blackboard, one namespace per agent (:class:`TaskNode`).
 """
 
 from __future__ import annotations
@@ -40,25 +24,29 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+#: The task's keys, cleared when a request is taken.
 TASK_KEYS = (
-    "request",
-    "visitor",
-    "visitor_seen_at",
-    "plan",
+    "request",  # GuidanceRequest
+    "visitor",  # latest HumanState of the request's visitor
+    "visitor_seen_at",  # monotonic s
+    "plan",  # PlanResult
+    # whether the visitor must walk to the plan's placement, decided once when the plan arrives
     "guiding",
-    "landmark",
+    "landmark",  # landmark and route: what is pointed at now
     "route",
-    "tried",
-    "seen",
-    "failure",
-    "retryable",
-    "phase",
+    "tried",  # landmarks pointed at without success
+    "seen",  # the landmark the visitor saw
+    "failure",  # reason of the latest failure
+    "retryable",  # whether re-planning may help
+    "phase",  # phase and phase_detail: what a person watching sees
     "phase_detail",
-    "excluded",
+    "excluded",  # landmarks the next plan must not use
     "last_answer",
     "pointing_failure",
     "second_landmark",
 )
+#: The world's keys, written every tick by the first branch from the port: nav_state and
+#: nav_state_at, gestures (id -> GestureState), answers (TimedAnswer tuple), next_answer_seq.
 WORLD_KEYS = ("nav_state", "nav_state_at", "gestures", "answers", "next_answer_seq")
 #: What :meth:`TaskBehaviour.fail` writes.
 FAILS = ("failure", "retryable")
@@ -170,12 +158,14 @@ class TaskNode(_Node):
     """What every node of the task tree shares, behaviour or decorator (a mixin before the
     py_trees class): the task context and the blackboard keys the node declares.
 
-    ``READS``/``WRITES`` (class attributes) and the ``reads``/``writes`` given to
-    :meth:`declare_keys` (called from ``__init__``: what the functions handed to the node read)
-    are fixed when the node is built; they are registered in :meth:`setup`, where the agent's
-    namespace arrives with the context (``tree.setup(ctx=...)``: tests run several agents in one
-    process, and the blackboard storage is global). Reading or writing anything else raises,
-    which the agent turns into a failed task: the data flow stays what the tree says it is."""
+    Each node registers only the keys it reads (READ) or writes (WRITE): ``READS``/``WRITES``
+    (class attributes) and the ``reads``/``writes`` given to :meth:`declare_keys` (called from
+    ``__init__``: what the functions handed to the node read, a Check's predicate, a Say's
+    words) are fixed when the node is built; they are registered in :meth:`setup`, where the
+    agent's namespace arrives with the context (``tree.setup(ctx=...)``: tests run several
+    agents in one process, and the blackboard storage is global). Reading or writing anything
+    else raises, which the agent turns into a failed task: the data flow stays what the tree
+    says it is."""
 
     READS: ClassVar[tuple[str, ...]] = ()
     WRITES: ClassVar[tuple[str, ...]] = ()

@@ -1,9 +1,4 @@
-"""Moving the robot: NavGoal out, NavState in, NavCancel when pre-empted or timed out.
-
-This is the action-client pattern of py_trees_ros (send the goal in ``initialise``, watch its
-feedback in ``update``, cancel it in ``terminate`` when pre-empted) over this project's Zenoh
-navigation keys.
-"""
+"""Moving the robot: NavGoal out, NavState in, NavCancel when pre-empted or timed out."""
 
 from __future__ import annotations
 
@@ -58,6 +53,10 @@ class MoveTo(TaskBehaviour):
     on silence, death and pre-emption, which is also what a
     :class:`behaviours.decorators.WorldTimeout` around it does: wrap it in one, ``NAV_TIMEOUT_S``
     by default).
+
+    This is the action-client pattern of py_trees_ros (send the goal in ``initialise``, watch
+    its feedback in ``update``, cancel it in ``terminate`` when pre-empted) over this project's
+    Zenoh navigation keys.
     """
 
     READS = ("nav_state", "nav_state_at")

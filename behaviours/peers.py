@@ -1,9 +1,5 @@
-"""Guarding a task with its peers' liveliness (``guide/{r}/alive/{component}`` tokens).
-
-A peer that dies mid-task (the sim's perception and navigation, the dialogue) ends the task at
-once instead of after the silence timeouts: :class:`PeersAlive` runs beside the task and fails
-with the reason the moment a watched token goes away, which pre-empts the task's running
-behaviours (a motion is cancelled) and hands over to the recovery branch.
+"""Guarding a task with its peers' liveliness (``guide/{r}/alive/{component}`` tokens), so a
+peer that dies mid-task ends the task at once instead of after the silence timeouts.
 """
 
 from __future__ import annotations
@@ -22,7 +18,12 @@ class PeersAlive(TaskBehaviour):
     """RUNNING while every watched component lives (SUCCESS at once with ``watch=False``, a
     check before starting); FAILURE (not retryable) when one that held its token withdrew it
     before or during this task. A component that never held a token is not judged (its
-    silence timeouts still apply)."""
+    silence timeouts still apply).
+
+    It runs beside the task and fails with the reason the moment a watched token goes away (the
+    sim's perception and navigation, the dialogue), which pre-empts the task's running
+    behaviours (a motion is cancelled) and hands over to the recovery branch.
+    """
 
     WRITES = FAILS
 

@@ -1,8 +1,5 @@
 """What the world reports, onto the blackboard, and the visitor as perception reports it
 (``perception/human/{visitor_id}``, HumanState): located, following, arrived, lost.
-
-Defaults follow the supervisor the authors drove their planner with (docs/sources.md): perception is
-lost after 10 s without a HumanState.
 """
 
 from __future__ import annotations
@@ -19,7 +16,8 @@ from svp.models import Pose2
 
 log = logging.getLogger(__name__)
 
-#: No HumanState for this long (world seconds) and the visitor counts as lost (docs/sources.md).
+#: No HumanState for this long (world seconds) and the visitor counts as lost: the default of
+#: the supervisor the authors drove their planner with (docs/sources.md).
 PERCEPTION_LOST_S = 10.0
 
 

@@ -1,11 +1,5 @@
-"""The SVP behaviour: plan shared placements without blocking the tick.
-
-The planner may take about a second, so :class:`PlanPlacement` submits it to a
-``concurrent.futures`` worker in ``initialise`` and polls the future in ``update``; the tree keeps
-ticking meanwhile. Pre-emption cancels the future (a plan already computing is left to finish
-and its result is discarded). A Python thread cannot be killed, so with :class:`PlanWorkers` a
-call that overruns its timeout (or is pre-empted while computing) is abandoned to a thread of
-its own and the next plan gets a fresh worker instead of queueing behind it.
+"""The SVP behaviour: plan shared placements without blocking the tick, so the tree keeps
+watching the visitor and the robot while the planner works.
 """
 
 from __future__ import annotations
@@ -42,7 +36,12 @@ class PlanWorkers(Executor):
     """One planning thread at a time; :meth:`abandon` leaves an overrunning call to finish (or
     hang) on its own thread and gives the next submission a fresh worker. At most
     ``max_abandoned`` abandoned calls may still be running: beyond that :meth:`stuck` says so,
-    and callers fail at once rather than pile up threads."""
+    and callers fail at once rather than pile up threads.
+
+    A Python thread cannot be killed, so a call that overruns its timeout (or is pre-empted
+    while computing) is abandoned to a thread of its own and the next plan gets a fresh worker
+    instead of queueing behind it.
+    """
 
     def __init__(self, *, name: str, max_abandoned: int = MAX_ABANDONED_PLANS) -> None:
         self.name = name
@@ -112,6 +111,11 @@ class PlanPlacement(TaskBehaviour):
     compute-time Timeout (``PLAN_TIMEOUT_S``): stopped while computing, it abandons the call.
     Landmarks listed in ``excluded`` are left out of the request (fallback after the visitor
     did not see them).
+
+    The planner may take about a second, so the plan is submitted to a ``concurrent.futures``
+    worker in ``initialise`` and the future polled in ``update``; the tree keeps ticking
+    meanwhile. Pre-emption cancels the future (a plan already computing is left to finish and
+    its result is discarded).
     """
 
     READS = ("request", "visitor", "visitor_seen_at", "nav_state", "nav_state_at", "excluded")

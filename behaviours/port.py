@@ -1,11 +1,5 @@
-"""The port through which behaviours reach the world, and an in-memory implementation of it.
-
-Behaviours never see Zenoh (or any middleware): they publish commands through
-:meth:`WorldPort.publish` with a :class:`Outbound` topic, and what the world reports
-(navigation, perception, gestures, answers) reaches them on the blackboard, copied there once
-per tick by :class:`behaviours.perception.WorldToBlackboard` from :meth:`WorldPort.heard`. The
-agent's Zenoh bus (:class:`guide_agent.net.bus.Bus`) is one implementation; :class:`InMemoryPort` is
-another, for tests and for embedding the tree under another middleware.
+"""The port through which behaviours reach the world, and an in-memory implementation of it,
+so behaviours never see Zenoh (or any middleware) and the tree runs in tests without one.
 """
 
 from __future__ import annotations
@@ -65,7 +59,15 @@ class Heard:
 
 
 class WorldPort(Protocol):
-    """What a behaviour may do to the world: read the clock, see what was heard, publish."""
+    """What a behaviour may do to the world: read the clock, see what was heard, publish.
+
+    Behaviours publish commands through :meth:`publish` with a :class:`Outbound` topic, and
+    what the world reports (navigation, perception, gestures, answers) reaches them on the
+    blackboard, copied there once per tick by :class:`behaviours.perception.WorldToBlackboard`
+    from :meth:`heard`. The agent's Zenoh bus (:class:`guide_agent.net.bus.Bus`) is one
+    implementation; :class:`InMemoryPort` is another, for tests and for embedding the tree under
+    another middleware.
+    """
 
     def clock(self) -> float:
         """Monotonic seconds (wall time: the agent's waits divide world seconds by the scale)."""

@@ -1,9 +1,5 @@
-"""Zenoh message models: defined once here, used by the agent, the sim, the dialogue and tests.
-
-docs/interfaces.md fixes the dialogue, perception, task and planner messages; the navigation and
-gesture messages below are this project's additions under ``guide/{r}/``. Every payload is JSON
-of one of these models. Numbers must be finite; unknown fields are ignored on input (so newer
-peers can add fields) but never produced.
+"""Zenoh message models: defined once here, used by the agent, the sim, the dialogue and tests,
+so every peer reads and writes the same JSON (docs/interfaces.md has the keys).
 """
 
 from __future__ import annotations
@@ -19,6 +15,12 @@ Id = str  # documented alias: request, visitor and goal ids are non-empty string
 
 
 class Message(BaseModel):
+    """Every payload is JSON of one of these models.
+
+    Numbers must be finite; unknown fields are ignored on input (so newer peers can add fields)
+    but never produced.
+    """
+
     model_config = ConfigDict(allow_inf_nan=False, frozen=True)
 
     def to_bytes(self) -> bytes:
@@ -153,6 +155,8 @@ class TaskPlan(Message):
 
 
 # --- navigation and gestures (this project's keys) -----------------------------------------
+# docs/interfaces.md fixes the dialogue, perception, task and planner messages above; these are
+# this project's additions under ``guide/{r}/``.
 
 
 class NavGoal(Message):

@@ -1,8 +1,6 @@
 """SVP: the Shared Visual Perspective planner (Waldhart, Clodic, Alami, 2018).
 
-Geometry and planning only: nothing here knows of Zenoh or behaviour trees. Importing the
-package stays light (pydantic only), so a peer that decodes plans needs no mesh library:
-``Scenario`` and ``load_scenario`` load trimesh when first used.
+Geometry and planning only: nothing here knows of Zenoh or behaviour trees.
 """
 
 from typing import TYPE_CHECKING, Any
@@ -24,6 +22,11 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
+    """``Scenario`` and ``load_scenario``, imported when first used.
+
+    Importing the package stays light (pydantic only), so a peer that decodes plans needs no
+    mesh library: trimesh is loaded only with the scenario module.
+    """
     if name in ("Scenario", "load_scenario"):
         from svp import scenario
 

@@ -1,9 +1,6 @@
-"""The agents as bodies: vertical cylinders standing on the floor that hide what is behind them.
-
-A person pointing stands beside the listener; either body can hide part of a landmark from the
-other. The planner measures that exactly: each agent is a solid cylinder from the floor to a
-little above its eyes, and a ray from the other agent's eye that enters it before reaching the
-scene stops there (:meth:`svp.raycast.SceneRaycaster.landmark_solid_angles`).
+"""The agents as bodies: vertical cylinders standing on the floor that hide what is behind them,
+so the planner can measure what the guide's body hides from the visitor and the visitor's from
+the guide.
 """
 
 from __future__ import annotations
@@ -15,7 +12,13 @@ import numpy as np
 
 @dataclass(frozen=True, kw_only=True)
 class Cylinders:
-    """M vertical solid cylinders, one per row (one blocker for each of M eyes)."""
+    """M vertical solid cylinders, one per row (one blocker for each of M eyes).
+
+    A person pointing stands beside the listener; either body can hide part of a landmark from
+    the other. The planner measures that exactly: each agent is a solid cylinder from the floor
+    to a little above its eyes, and a ray from the other agent's eye that enters it before
+    reaching the scene stops there (:meth:`svp.raycast.SceneRaycaster.landmark_solid_angles`).
+    """
 
     axis_xy: np.ndarray  # float[M, 2]
     radius_m: np.ndarray  # float[M]

@@ -1,17 +1,5 @@
-"""On-disk cache of a scenario's navigation and visibility grids.
-
-One npz file per (scenario content, grid parameters, code): its name carries a hash of the mesh
-bytes and spec (``Scenario.content_hash``), the resolution, eye heights, rays, agent size,
-backend and its settings, a format version and a hash of the source of every module that
-computes the grids, so changing any of them (an edited ray caster included) builds a new file.
-Files are written through a temporary file and ``os.replace``: two processes never read half a
-file.
-
-The visibility grid is stored per landmark, over the window of cells where it is seen, as
-16-bit score codes (``svp.quantise``: within 0.012 % of the ray caster's values); a load reads
-the navigation grid and the windows' table, and each landmark's window when the planner first
-asks for it. A fresh build gives back what the file holds, so the first plan and every later
-one see the same values.
+"""On-disk cache of a scenario's navigation and visibility grids, so they are built once per
+scenario, grid parameters and code, not once per process that plans.
 """
 
 from __future__ import annotations
@@ -157,7 +145,13 @@ def cache_key(
     clearance_height_m: float = CLEARANCE_HEIGHT_M,
     step_height_m: float = STEP_HEIGHT_M,
 ) -> str:
-    """Hex digest naming the cache file of these grids."""
+    """Hex digest naming the cache file of these grids.
+
+    One npz file per (scenario content, grid parameters, code): the key hashes the mesh bytes
+    and spec (``Scenario.content_hash``), the resolution, eye heights, rays, agent size, backend
+    and its settings, a format version and a hash of the source of every module that computes
+    the grids, so changing any of them (an edited ray caster included) builds a new file.
+    """
     params = {
         "format": CACHE_FORMAT_VERSION,
         "content": scenario.content_hash,
@@ -181,7 +175,13 @@ def cache_path(scenario: Scenario, key: str, cache_dir: Path) -> Path:
 
 
 def save_grids(path: Path, grids: Grids, *, compress: bool = CACHE_COMPRESSED) -> None:
-    """The navigation grid and the visibility grid, quantised, in one npz file."""
+    """The navigation grid and the visibility grid, quantised, in one npz file.
+
+    The visibility grid is stored per landmark, over the window of cells where it is seen, as
+    16-bit score codes (``svp.quantise``: within 0.012 % of the ray caster's values). The file
+    is written through a temporary file and ``os.replace``: two processes never read half a
+    file.
+    """
     nav = grids.navgrid
     meta = {
         "format": CACHE_FORMAT_VERSION,
@@ -196,7 +196,11 @@ def save_grids(path: Path, grids: Grids, *, compress: bool = CACHE_COMPRESSED) -
 
 def load_grids(path: Path) -> Grids:
     """The grids of a cache file: the navigation grid now, each landmark's visibility window
-    when first asked for (the file stays open while the grid lives)."""
+    when first asked for (the file stays open while the grid lives).
+
+    A load reads the navigation grid and the windows' table at once, and each landmark's
+    window when the planner first asks for it.
+    """
     z = LazyNpz(path)
     try:
         meta = json.loads(str(z["nav_meta"]))
@@ -233,6 +237,8 @@ def load_or_build_grids(
 
     Defaults come from the scenario's ``[grid]`` table. ``rebuild`` ignores a cached file.
     ``scheduler``: build the visibility grid on that dask.distributed cluster (same grids).
+    A fresh build gives back what the file holds (it is saved, then loaded), so the first plan
+    and every later one see the same values.
     """
     build_vis = _backend(backend)
     res = float(resolution_m if resolution_m is not None else scenario.spec.grid.resolution_m)

@@ -1,8 +1,6 @@
 """svp: precompute a scenario's grids, plan a placement, print the JSON Schemas, render.
 
-Bad input (unknown scenario, malformed JSON, an invalid field, an unknown landmark, a position
-off the map) exits with status 2 and one line on stderr, never a traceback. ``svp render``
-imports the pictures (:mod:`svp.pictures`, matplotlib) only when it is the command asked for.
+The planner's command line, for people and scripts that work with a scenario without the agent.
 """
 
 from __future__ import annotations
@@ -344,6 +342,13 @@ def _fail(command: str, message: str, status: int) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Runs one ``svp`` command and returns its exit status.
+
+    Bad input (unknown scenario, malformed JSON, an invalid field, an unknown landmark, a
+    position off the map) exits with status 2 and one line on stderr, never a traceback
+    (docs/interfaces.md). ``svp render`` imports the pictures (:mod:`svp.pictures`, matplotlib)
+    only when it is the command asked for.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     render_error = _pictures_problem() if _command_of(argv) == "render" else None
     try:

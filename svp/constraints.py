@@ -1,7 +1,5 @@
 """Constraints of §V-B, vectorised: interaction ring, pointing elevation, thresholds, stages.
 
-What the bodies hide is measured with rays (svp.bodies, svp.measure), not tested here.
-
 Each function works on whole arrays of candidate states so the searches never loop per cell.
 """
 
@@ -21,6 +19,7 @@ STAGE_VISITOR_VISIBILITY = 1
 STAGE_ELEVATION = 2
 STAGE_TIME = 3
 STAGE_SIDE_BY_SIDE = 4
+# What the bodies hide is measured with rays (svp.bodies, svp.measure), not tested here.
 STAGE_BODIES = 5
 STAGE_OK = 6
 STAGE_NAMES = (

@@ -1,14 +1,6 @@
-"""The cost of eq. (1), vectorised over (landmark, state) tuples.
-
-c(l, X) = ((T_Guide + T_Indic)(K_v + K_g) + T_Destination K_v + T_Return K_g
-           + K_vis V(l, X) + P_guiding + 1) x (a1 K_a1 + a2 K_a2 + a3 K_a3)
-
-Reading of the paper kept here (docs/sources.md): V(l, X) = max(0, v_desired - v(l, p_v))
-penalises a landmark the visitor sees less well than *desired* (above the constraint's
-threshold); K_v is scaled by (0.5 + urgency) wherever it weighs a duration; T_Indic is the
-route's duration plus k_complexity_s per route step; the guiding penalty is added when the
-visitor must walk at least guiding_threshold_m; every K_ai is > 0 so the angle factor never
-vanishes. """
+"""The cost of eq. (1), vectorised over (landmark, state) tuples: what the searches minimise
+to choose where the guide and the visitor stand and which landmark is pointed at.
+"""
 
 from __future__ import annotations
 
@@ -115,7 +107,18 @@ def eq1_cost(
     visitor_eye: np.ndarray,
     landmark_center: np.ndarray,
 ) -> CostTerms:
-    """Eq. (1) for each tuple. Scores are in visibility units, the visitor's already x acuity."""
+    """Eq. (1) for each tuple. Scores are in visibility units, the visitor's already x acuity.
+
+    c(l, X) = ((T_Guide + T_Indic)(K_v + K_g) + T_Destination K_v + T_Return K_g
+               + K_vis V(l, X) + P_guiding + 1) x (a1 K_a1 + a2 K_a2 + a3 K_a3)
+
+    Reading of the paper kept here (docs/sources.md): V(l, X) = max(0, v_desired - v(l, p_v))
+    penalises a landmark the visitor sees less well than *desired* (above the constraint's
+    threshold); K_v is scaled by (0.5 + urgency) wherever it weighs a duration; T_Indic is the
+    route's duration plus k_complexity_s per route step; the guiding penalty is added when the
+    visitor must walk at least guiding_threshold_m; every K_ai is > 0 so the angle factor never
+    vanishes.
+    """
     t_guide = np.maximum(d_guide_m / w.guide_speed_mps, d_visitor_m / w.visitor_speed_mps)
     t_indic = np.asarray(route_duration_s, dtype=float)
     t_complexity = w.k_complexity_s * np.asarray(route_complexity, dtype=float)

@@ -1,16 +1,5 @@
-"""The planner's own ray caster: visibility measured at plan time, where the grid cannot tell.
-
-The precomputed grid holds each landmark's visible solid angle from cell centres at a few eye
-heights, with no agents in the scene. Two things only a measurement at plan time can give:
-
-* what each agent's body hides from the other (a wide or low landmark half hidden by the robot
-  while the line to its centre passes beside it): :meth:`Remeasurer.pair_scores` casts the
-  rays from both eyes at their true heights with the other agent as a solid cylinder;
-* eye heights outside the precomputed layers (a child's 0.9 m eyes under a 1.1 m layer):
-  :meth:`Remeasurer.layer` measures the cells a request can use, once, and keeps them.
-
-The same lattice of rays as the grid's (``svp.raycast``), so with no body in the way a
-measurement at a layer's height reproduces the grid's value.
+"""The planner's own ray caster: visibility measured at plan time, where the grid cannot tell
+(what the agents' bodies hide, eyes outside the precomputed heights).
 """
 
 from __future__ import annotations
@@ -31,7 +20,21 @@ log = logging.getLogger(__name__)
 
 
 class Remeasurer:
-    """Exact visibility scores for one scenario, safe to share between threads."""
+    """Exact visibility scores for one scenario, safe to share between threads.
+
+    The precomputed grid holds each landmark's visible solid angle from cell centres at a few
+    eye heights, with no agents in the scene. Two things only a measurement at plan time can
+    give:
+
+    * what each agent's body hides from the other (a wide or low landmark half hidden by the
+      robot while the line to its centre passes beside it): :meth:`pair_scores` casts the rays
+      from both eyes at their true heights with the other agent as a solid cylinder;
+    * eye heights outside the precomputed layers (a child's 0.9 m eyes under a 1.1 m layer):
+      :meth:`layer` measures the cells a request can use, once, and keeps them.
+
+    The same lattice of rays as the grid's (``svp.raycast``), so with no body in the way a
+    measurement at a layer's height reproduces the grid's value.
+    """
 
     def __init__(self, scenario: Scenario, *, min_score: float) -> None:
         self.scenario = scenario

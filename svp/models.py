@@ -1,7 +1,6 @@
 """Pydantic models of the planner's boundary: human and robot models, parameters, request, result.
 
-Every quantity carries its unit in its name. Defaults follow the authors' implementation
-(LAAS-HRI/move4d_visibility_plugin, see docs/sources.md) unless stated otherwise.
+Every quantity carries its unit in its name; defaults follow the authors' planner (docs/planner.md).
 """
 
 from __future__ import annotations

@@ -1,21 +1,6 @@
-"""The navigation grid (paper §V-A, §V-C.1): where agents can stand, and path lengths over it.
-
-Derived from the mesh, never drawn by hand. A cell is free when there is floor under its centre
-and nothing stands between just above the floor (``step_height_m``) and head height
-(``clearance_height_m``) within ``agent_radius_m`` of it. The test runs on a fine sub-grid so
-that thin walls and narrow doors come out right whatever the cell size:
-
-* downward rays from just above the floor find the floor (a hole or a stairwell has none);
-* horizontal cross-sections of the mesh at several heights in the band are rasterised
-  (meshes need not be watertight: a wall is its faces, not its volume);
-* downward rays from head height catch anything whose top lies in the band (tables, boxes);
-* obstacles and missing floor are grown by the agent's radius: a cell is free when no bad
-  sub-cell lies within ``agent_radius_m`` of the cell's centre (what an exact distance
-  transform would say). Only those sub-cells are decided, a band of rows at a time, so the
-  memory of a build does not grow with the floor.
-
-Shortest path lengths use Dijkstra on the 8-connected free cells with true diagonal lengths and
-no corner cutting past a blocked cell; the sparse graph is built once per grid.
+"""The navigation grid (paper §V-A, §V-C.1): where agents can stand, and path lengths over it,
+derived from the mesh, never drawn by hand: a cell is free when there is floor under its centre
+and nothing between step and head height within an agent's radius of it (:func:`build_navgrid`).
 """
 
 from __future__ import annotations
@@ -42,7 +27,11 @@ SUBGRID_SPACING_M = 0.05
 
 @dataclass(frozen=True, eq=False, kw_only=True)
 class NavGrid:
-    """Free cells of the floor, indexed ``[iy, ix]``; cell centres at ``origin + index * res``."""
+    """Free cells of the floor, indexed ``[iy, ix]``; cell centres at ``origin + index * res``.
+
+    Shortest path lengths use Dijkstra on the 8-connected free cells with true diagonal lengths
+    and no corner cutting past a blocked cell; the sparse graph is built once per grid.
+    """
 
     origin_xy: tuple[float, float]  # scenario-frame x, y of the CENTRE of cell [0, 0]
     resolution_m: float
@@ -398,11 +387,25 @@ def build_navgrid(
     clearance_height_m: float = 1.8,
     step_height_m: float = 0.1,
 ) -> NavGrid:
-    """Derive the navigation grid from the scenario's mesh (see the module docstring).
+    """Derive the navigation grid from the scenario's mesh.
+
+    A cell is free when there is floor under its centre and nothing stands between just above
+    the floor (``step_height_m``) and head height (``clearance_height_m``) within
+    ``agent_radius_m`` of it. The test runs on a fine sub-grid so that thin walls and narrow
+    doors come out right whatever the cell size:
+
+    * downward rays from just above the floor find the floor (a hole or a stairwell has none);
+    * horizontal cross-sections of the mesh at several heights in the band are rasterised
+      (meshes need not be watertight: a wall is its faces, not its volume);
+    * downward rays from head height catch anything whose top lies in the band (tables, boxes);
+    * obstacles and missing floor are grown by the agent's radius: a cell is free when no bad
+      sub-cell lies within ``agent_radius_m`` of the cell's centre (what an exact distance
+      transform would say).
 
     Only a cell's centre is ever asked whether it is free, so only the sub-cells within
     ``agent_radius_m`` of some centre are decided (under half of them at the default 0.3 m
-    radius and 0.8 m cells), a band of cell rows at a time.
+    radius and 0.8 m cells), a band of cell rows at a time, so the memory of a build does not
+    grow with the floor.
     """
     if not resolution_m > 0.0:
         raise ValueError(f"resolution_m must be positive, not {resolution_m}")

@@ -1,10 +1,6 @@
 """npz files written atomically and read lazily: a member is read when first asked for, and a
-member stored uncompressed is memory-mapped rather than read.
-
-So a grid of a large site costs, at load, only the zip directory and its small arrays; each
-landmark's block is read (or mapped) when the planner first asks for that landmark. The file
-stays open from load to close: a cache file replaced meanwhile (``os.replace``) is never mixed
-into a grid being read.
+member stored uncompressed is memory-mapped rather than read, so loading a large site's grids
+costs little more than reading the zip directory.
 """
 
 from __future__ import annotations
@@ -51,7 +47,13 @@ def write_npz_atomic(
 
 class LazyNpz(Mapping[str, np.ndarray]):
     """The arrays of an npz file by name (no ``.npy``), each read on first access and kept;
-    stored members come back as read-only memory maps. Safe to share between threads."""
+    stored members come back as read-only memory maps. Safe to share between threads.
+
+    So a grid of a large site costs, at load, only the zip directory and its small arrays; each
+    landmark's block is read (or mapped) when the planner first asks for that landmark. The
+    file stays open from load to close: a cache file replaced meanwhile (``os.replace``) is
+    never mixed into a grid being read.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)

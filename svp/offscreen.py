@@ -1,9 +1,6 @@
 """pyrender headless: the process's one EGL context, scenes rendered on it, and the pinhole
 camera both renderers share (the render backend's segmentation views and the pictures'
 perspective views), so the two cannot drift apart.
-
-One OpenGL context serves the whole process (pyrender's EGL teardown would break any other),
-shared under a lock and released after each render so any thread may render next.
 """
 
 from __future__ import annotations
@@ -49,6 +46,8 @@ def import_pyrender() -> ModuleType:
     return pyrender
 
 
+# One OpenGL context serves the whole process (pyrender's EGL teardown would break any other),
+# shared under this lock and released after each render so any thread may render next.
 _GL_LOCK = threading.Lock()
 _shared_offscreen: Any = None
 

@@ -1,7 +1,6 @@
 """What the planner does with a chosen state: the placement it reports, and the request-level
-helpers the planner applies before searching (thresholds, cells in play, exit points).
-
-Split from :mod:`svp.planner`, which holds the :class:`~svp.planner.Planner` itself.
+helpers the planner applies before searching (thresholds, cells in play, exit points); the
+:class:`~svp.planner.Planner` itself is in :mod:`svp.planner`.
 """
 
 from __future__ import annotations

@@ -1,9 +1,4 @@
-"""The SVP planner's public API: one :class:`Planner` per scenario answers many requests.
-
-It holds the scenario's grids (loaded lazily per resolution, cached on disk by
-:mod:`svp.cache`), turns a :class:`~svp.models.PlanRequest` into a grid-agnostic
-:class:`~svp.search.Problem`, runs the chosen search and writes the :class:`PlanResult`.
-"""
+"""The SVP planner's public API: one :class:`Planner` per scenario answers many requests."""
 
 from __future__ import annotations
 
@@ -60,7 +55,13 @@ log = logging.getLogger(__name__)
 
 
 class Planner:
-    """Answers plan requests on one scenario; safe to call from several threads."""
+    """Answers plan requests on one scenario; safe to call from several threads.
+
+    It holds the scenario's grids (loaded lazily per resolution, cached on disk by
+    :mod:`svp.cache`), turns a :class:`~svp.models.PlanRequest` into a grid-agnostic
+    :class:`~svp.search.Problem`, runs the chosen search and writes the
+    :class:`~svp.models.PlanResult`.
+    """
 
     def __init__(
         self,

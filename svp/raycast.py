@@ -1,12 +1,6 @@
 """The ray-casting engine of the visibility grid: trimesh over Embree (the ``embreex`` wheel).
 
-A landmark's visible solid angle from an eye is measured by rays aimed only at the cone that
-bounds the landmark (the bounding sphere of its vertices), laid on a spherical Fibonacci
-lattice over the cone's cap: uniform in solid angle and stratified, so a small sign gets as
-many rays as a shop front. The answer is the cone's solid angle times the fraction of rays
-whose first hit belongs to the landmark; every other face of the scene occludes. A face may
-belong to several landmarks (a group and its members): a hit on it counts for each of them.
-Bodies (:mod:`svp.bodies`) can be added per eye: a ray that enters one first is stopped there.
+The grid's build, the planner's plan-time measurements and the pictures' scores all cast with it.
 """
 
 from __future__ import annotations
@@ -241,7 +235,15 @@ class SceneRaycaster:
     ) -> np.ndarray:
         """float64 [M]: visible solid angle (sr) of ``landmark`` from each eye [M, 3].
 
-        ``blockers`` (M rows) adds one body per eye: row i hides what lies behind it from eye i.
+        The rays are aimed only at the cone that bounds the landmark (the bounding sphere of its
+        vertices), laid on a spherical Fibonacci lattice over the cone's cap: uniform in solid
+        angle and stratified, so a small sign gets as many rays as a shop front. The answer is
+        the cone's solid angle times the fraction of rays whose first hit belongs to the
+        landmark; every other face of the scene occludes. A face may belong to several landmarks
+        (a group and its members): a hit on it counts for each of them.
+
+        ``blockers`` (M rows, :mod:`svp.bodies`) adds one body per eye: row i hides what lies
+        behind it from eye i (a ray that enters it first is stopped there).
         """
         eyes = np.asarray(eyes_xyz, dtype=np.float64).reshape(-1, 3)
         if not 0 <= landmark < len(self.sphere_radii):

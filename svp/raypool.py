@@ -1,10 +1,6 @@
 """Where a visibility build's ray-casting tasks run: in this process, in a local pool of
-processes, or on a dask.distributed cluster (``svp precompute --scheduler ADDRESS``).
-
-A task is one landmark seen from a chunk of eyes; its answer is a pure function of the scene
-and those eyes, so whichever runs it, the grids are the same byte for byte. Cluster workers
-must run the same code: their package version and a hash of the modules a task executes are
-checked against ours before anything is sent (docs/CLUSTER.md).
+processes, or on a dask.distributed cluster (``svp precompute --scheduler ADDRESS``), so a
+large site's grids can be built on more machines than one.
 """
 
 from __future__ import annotations
@@ -47,7 +43,11 @@ class ClusterError(SvpError):
 
 @dataclass(frozen=True, kw_only=True)
 class RayTask:
-    """One landmark's solid angles from a chunk of eyes."""
+    """One landmark's solid angles from a chunk of eyes.
+
+    Its answer is a pure function of the scene and those eyes, so whichever runs it, the grids
+    are the same byte for byte.
+    """
 
     landmark: int
     eyes: np.ndarray  # float64 [m, 3]
@@ -204,7 +204,11 @@ def _import_distributed() -> Any:
 
 
 def check_workers(client: Any) -> int:
-    """How many workers the cluster has, once they all run our code (else ClusterError)."""
+    """How many workers the cluster has, once they all run our code (else ClusterError).
+
+    Cluster workers must run the same code: their package version and a hash of the modules a
+    task executes are checked against ours before anything is sent (docs/CLUSTER.md).
+    """
     try:
         client.wait_for_workers(1, timeout=WAIT_FOR_WORKERS_S)
     except TimeoutError:

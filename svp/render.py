@@ -1,23 +1,6 @@
-"""Visibility by rendering, as the paper does it (§V-C.2): the second visibility backend.
-
-Each face group (the faces held by one set of landmarks: a group landmark such as
-``elevator_door_?`` shares its members' faces, docs/interfaces.md) gets a unique colour, every other
-triangle is drawn as an occluder, and the scene is rendered offscreen (pyrender through EGL,
-Mesa's llvmpipe on the CPU) onto the faces of a cube map: six 90° views, so no view is distorted
-beyond the paper's 90° limit. Each pixel is weighted by its exact solid angle, so a landmark's
-solid angle is the sum of the weights of the pixels of every group it holds (a pixel on a
-shared face counts for each of its landmarks). Only the faces that some landmark's bounding
-cone touches are rendered, and only for the landmarks within reach of the cell (the ray
-backend's rule: beyond sqrt(A / (min_score · unit)) a landmark of largest projected area A
-cannot reach ``min_score``). A landmark that covers few pixels of a face is measured again on a
-magnified tile of that face (its pixels are still cube-map pixels, only smaller), so a distant
-sign near the visibility threshold is counted over hundreds of pixels rather than a few dozen.
-
-The OpenGL context, the pinhole camera and the EGL hint are :mod:`svp.offscreen`'s, shared with
-the pictures' perspective views.
-
-Importing this module registers the backend as ``svp.visibility.BACKENDS["render"]``; the grid
-it returns has the same format as the ray backend's, so the planner cannot tell them apart.
+"""Visibility by rendering, as the paper does it (§V-C.2): the second visibility backend. Its
+grid has the ray backend's format, so the planner cannot tell them apart; importing this module
+registers it as ``svp.visibility.BACKENDS["render"]`` (``svp precompute --backend render``).
 """
 
 from __future__ import annotations
@@ -40,6 +23,9 @@ from tqdm import tqdm
 from svp.errors import SvpError
 from svp.models import VISIBILITY_UNIT_SR
 from svp.navgrid import NavGrid
+
+# The OpenGL context, the pinhole camera and the EGL hint are svp.offscreen's, shared with the
+# pictures' perspective views.
 from svp.offscreen import (
     RenderUnavailableError,
     camera_pose,
@@ -364,11 +350,21 @@ class SegmentationRenderer:
 class CubeMapRenderer(SegmentationRenderer):
     """Each landmark's solid angle from a viewpoint, from 90° segmentation views (a cube map).
 
+    Each face group (the faces held by one set of landmarks: a group landmark such as
+    ``elevator_door_?`` shares its members' faces, docs/interfaces.md) gets a unique colour,
+    every other triangle is drawn as an occluder, and the scene is rendered offscreen (pyrender
+    through EGL, Mesa's llvmpipe on the CPU) onto the faces of a cube map: six 90° views, so no
+    view is distorted beyond the paper's 90° limit. Each pixel is weighted by its exact solid
+    angle, so a landmark's solid angle is the sum of the weights of the pixels of every group it
+    holds (a pixel on a shared face counts for each of its landmarks). Only the faces that some
+    landmark's bounding cone touches are rendered.
+
     A landmark that covers fewer than ``refine_below_px`` pixels of a face, but at least
     ``refine_above_sr`` of it, is measured again on a magnified tile of that face (up to
     ``max_zoom`` times finer, still exact pixel solid angles): a small or distant sign near the
-    visibility threshold is then counted over hundreds of pixels instead of a few dozen, and
-    slivers too small to matter cost nothing more.
+    visibility threshold is then counted over hundreds of pixels instead of a few dozen (its
+    pixels are still cube-map pixels, only smaller), and slivers too small to matter cost
+    nothing more.
     """
 
     def __init__(
@@ -572,7 +568,9 @@ def build_render_visibility_grid(
     """The visibility grid by rendering: each landmark's solid angle from each free cell.
 
     Same signature, reach rule and result as the ray backend (``svp.visibility``): cells
-    beyond a landmark's reach hold 0, blocked cells hold 0. ``rays_per_landmark`` has no
+    beyond a landmark's reach hold 0, blocked cells hold 0 (beyond sqrt(A / (min_score · unit))
+    a landmark of largest projected area A cannot reach ``min_score``, so it is not rendered
+    for cells farther than that). ``rays_per_landmark`` has no
     meaning here (the cube-map resolution ``face_px`` sets the precision); it is accepted for
     the registry's common signature.
     """

@@ -1,7 +1,5 @@
-"""Scenario folders (docs/interfaces.md): a ``scenario.toml`` beside a mesh with named nodes.
-
-The mesh is converted to the scenario frame (z up) once here; everything downstream works in
-that frame. Landmarks are sets of mesh nodes chosen by exact name or fnmatch pattern.
+"""Scenario folders (docs/interfaces.md): a ``scenario.toml`` beside a mesh with named nodes,
+loaded and checked once here, so everything downstream works in one frame with named landmarks.
 """
 
 from __future__ import annotations
@@ -344,7 +342,11 @@ def _load_node_meshes(mesh_path: Path, up: str) -> dict[str, trimesh.Trimesh]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and check a scenario; every problem is a :class:`ScenarioError` naming its culprit."""
+    """Load and check a scenario; every problem is a :class:`ScenarioError` naming its culprit.
+
+    The mesh is converted to the scenario frame (z up) once here; everything downstream works in
+    that frame. Landmarks are sets of mesh nodes chosen by exact name or fnmatch pattern.
+    """
     root = resolve_scenario_dir(name_or_path)
     toml_path = root / "scenario.toml"
     if not toml_path.is_file():

@@ -1,9 +1,5 @@
-"""The two searches over states X = (p_g, p_v) (§V-A, §V-D), grid-agnostic.
-
-A :class:`Problem` is plain arrays (free cells, path lengths, visibility scores, landmark
-centres), so the searches are testable on hand-made grids. :func:`evaluate` checks every
-constraint and computes eq. (1) for every (state, landmark) tuple at once; the exhaustive search
-is then an argmin and the propagation a traversal over state indices.
+"""The two searches over states X = (p_g, p_v) (§V-A, §V-D) by which the planner chooses where
+the guide and the visitor stand; grid-agnostic, so they can be tested on hand-made grids.
 """
 
 from __future__ import annotations
@@ -43,6 +39,9 @@ _EIGHT = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 @dataclass(frozen=True, kw_only=True)
 class Problem:
     """One request on one grid. Arrays are [ny, nx] indexed [iy, ix]; scores in visibility units.
+
+    Plain arrays (free cells, path lengths, visibility scores, landmark centres), so the
+    searches are testable on hand-made grids.
 
     Entries are the request's landmarks (one per route): entry e points at landmark
     ``entry_landmark[e]`` (a row of the score arrays) and ends at destination
@@ -348,7 +347,11 @@ def in_range(problem: Problem) -> np.ndarray:
 
 
 def evaluate(problem: Problem) -> Evaluation:
-    """Check every constraint and compute c(X) = min_l c(l, X) for every state, vectorised."""
+    """Check every constraint and compute c(X) = min_l c(l, X) for every state, vectorised.
+
+    Every (state, landmark) tuple is done at once, so the exhaustive search is then an argmin
+    and the propagation a traversal over state indices.
+    """
     p = problem
     ny, nx = p.shape
     ring = ring_for(p.params, p.guide_model, p.visitor_model)

@@ -1,16 +1,5 @@
-"""The precomputed 3-D visibility grid (paper §V-C.2, Fig. 3).
-
-For every free cell of the navigation grid, each precomputed eye height and each landmark: the
-solid angle of the landmark's visible part, every other piece of geometry (other landmarks
-included) occluding. Eye heights between the precomputed ones are interpolated linearly.
-
-A landmark whose largest projected area is A subtends at most A/d^2 sr from distance d, so
-beyond d = sqrt(A / (min_score * VISIBILITY_UNIT_SR)) it can never reach ``min_score``: cells
-beyond a landmark's reach are not computed and hold 0. The cost then grows with the landmarks'
-reach rather than with the floor's area, and so does the memory: each landmark's values are
-held over the window of cells where it is seen (:class:`Window`), never over the whole floor,
-as exact float32 solid angles when built and as 16-bit codes (``svp.quantise``) from a file.
-Where the rays are cast (here, local processes, a dask cluster) is ``svp.raypool``'s business.
+"""The precomputed 3-D visibility grid (paper §V-C.2, Fig. 3): how well each landmark is seen
+from every free cell, so the planner looks scores up instead of casting rays for each request.
 """
 
 from __future__ import annotations
@@ -95,6 +84,11 @@ class Window:
 
 class VisibilityGrid:
     """Solid angles (sr) [landmark, eye height, iy, ix] over a navigation grid's cells.
+
+    For every free cell of the navigation grid, each precomputed eye height and each landmark:
+    the solid angle of the landmark's visible part, every other piece of geometry (other
+    landmarks included) occluding. Eye heights between the precomputed ones are interpolated
+    linearly (:meth:`solid_angle`).
 
     Held per landmark as a :class:`Window`, so memory and files grow with the landmarks'
     reach, not the floor's area; zero outside it. Built from rays the values are exact
@@ -385,7 +379,11 @@ def max_projected_area(mesh: trimesh.Trimesh, *, directions: int = 1500) -> floa
 
 
 def landmark_reach_m(mesh: trimesh.Trimesh, *, min_score: float) -> float:
-    """Distance beyond which the landmark cannot reach ``min_score`` (docs/sources.md)."""
+    """Distance beyond which the landmark cannot reach ``min_score`` (docs/sources.md).
+
+    A landmark whose largest projected area is A subtends at most A/d^2 sr from distance d, so
+    beyond d = sqrt(A / (min_score * VISIBILITY_UNIT_SR)) it can never reach ``min_score``.
+    """
     if min_score <= 0.0:
         return math.inf
     return math.sqrt(max_projected_area(mesh) / (min_score * VISIBILITY_UNIT_SR))
@@ -477,6 +475,11 @@ def build_visibility_grid(
     useful); each rebuilds the ray caster once. ``scheduler`` (a dask.distributed address)
     runs them on that cluster instead, with the same result. ``progress`` shows a tqdm bar on
     stderr. Each landmark's values are kept over the window of cells within its reach only.
+
+    Cells beyond a landmark's reach (:func:`landmark_reach_m`) are not computed and hold 0, so
+    the cost grows with the landmarks' reach rather than with the floor's area, and so does the
+    memory (:class:`Window`). Where the rays are cast (here, local processes, a dask cluster) is
+    :mod:`svp.raypool`'s business.
     """
     heights = np.asarray(list(eye_heights_m), dtype=np.float64)
     if heights.ndim != 1 or len(heights) == 0 or not np.all(np.isfinite(heights)):

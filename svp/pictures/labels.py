@@ -1,7 +1,5 @@
-"""Labels on a map, placed last where they overlap no other label nor the map's markers.
-
-Placement needs the figure's final layout, so :func:`finish_with_labels` draws the figure
-once, freezes that layout, then places each axes' labels.
+"""Labels on a map, placed last where they overlap no other label nor the map's markers, so
+every name on a picture can be read.
 """
 
 from __future__ import annotations
@@ -149,7 +147,11 @@ def _area(a: Any, b: Any) -> float:
 
 
 def finish_with_labels(fig: Figure, panels: Sequence[tuple[Axes, Sequence[Label]]]) -> None:
-    """Lay the figure out, freeze that layout, then place the labels where they fit."""
+    """Lay the figure out, freeze that layout, then place the labels where they fit.
+
+    Placement needs the figure's final layout, so the figure is drawn once and that layout
+    frozen before each axes' labels are placed.
+    """
     FigureCanvasAgg(fig)
     fig.canvas.draw()
     fig.set_layout_engine("none")

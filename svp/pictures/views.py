@@ -1,11 +1,6 @@
 """``visitor_views.png`` / ``guide_views.png`` (paper Fig. 4 and 9): what each agent sees of
-the pointed landmark from its initial and its planned position, rendered with pyrender.
-
-A colour render with lights shows the scene; a segmentation render of the same camera
-(:class:`svp.render.SegmentationRenderer`) gives the landmark's silhouette, outlined. The other
-agent stands in both renders as the planner models it, a cylinder from the floor to
-``head_clearance_m`` above its eyes, so the outline loses what the body hides; the score under
-each view is the planner's measurement (rays, that cylinder stopping them).
+the pointed landmark from its initial and its planned position, rendered with pyrender, so a
+person can check the planner's visibility scores by eye.
 """
 
 from __future__ import annotations
@@ -145,7 +140,15 @@ def _role_colours(scenario: Scenario) -> dict[str, tuple[float, float, float, fl
 
 
 class ViewRenderer:
-    """Colour and segmentation renders of the scenario from given eyes (one GL context each)."""
+    """Colour and segmentation renders of the scenario from given eyes (one GL context each).
+
+    A colour render with lights shows the scene; a segmentation render of the same camera
+    (:class:`svp.render.SegmentationRenderer`) gives the landmark's silhouette, outlined. The
+    other agent stands in both renders as the planner models it, a cylinder from the floor to
+    ``head_clearance_m`` above its eyes, so the outline loses what the body hides; the score
+    under each view is the planner's measurement (rays, that cylinder stopping them:
+    :func:`view_solid_angle_sr`).
+    """
 
     def __init__(
         self, scenario: Scenario, *, width_px: int = VIEW_WIDTH_PX, height_px: int = VIEW_HEIGHT_PX

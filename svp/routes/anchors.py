@@ -1,11 +1,5 @@
-"""Landmarks chosen as people choose them: seen on the way, salient, each named once.
-
-At a decision point a description names a landmark the visitor will see as they get there
-(Denis: landmarks at reorientation points; Richter and Klippel: salience in context). A
-candidate must be near the decision point, seen well from eye height somewhere on the stretch
-of walk before it (the visibility grid, measured by ray casting from the mesh), said by a name
-people use (:mod:`svp.routes.names`), and the only one of that name around; among those, the
-best seen wins, a titled one first.
+"""Landmarks chosen as people choose them: seen on the way, salient, each named once, so the
+directions tell a turn by something the visitor will see as they get there.
 """
 
 from __future__ import annotations
@@ -64,7 +58,15 @@ def choose_anchor(
     unusable: Set[str],
     marks: Set[str] = frozenset(),
 ) -> str | None:
-    """The landmark to name at the walk's decision point at arc length ``s``, or None."""
+    """The landmark to name at the walk's decision point at arc length ``s``, or None.
+
+    At a decision point a description names a landmark the visitor will see as they get there
+    (Denis: landmarks at reorientation points; Richter and Klippel: salience in context). A
+    candidate must be near the decision point, seen well from eye height somewhere on the
+    stretch of walk before it (the visibility grid, measured by ray casting from the mesh), said
+    by a name people use (:mod:`svp.routes.names`), and the only one of that name around; among
+    those, the best seen wins, a titled one first.
+    """
     if seen_from is None:
         return None
     at = walk.point_at(s)

@@ -1,13 +1,5 @@
-"""The decision points of a walk: where a visitor must choose, and what they are told there.
-
-Route descriptions that people follow name actions only where a choice is made (Denis'
-skeletal descriptions): at a *junction*, where the walkable space branches (a node of degree 3
-or more of the route graph), or at a *corner*, where the way itself turns by at least
-``CORNER_DEG`` (in an open hall, where other ways are open all round, ``MIN_TURN_DEG``).
-Between them the visitor follows the way. A bend under ``MIN_TURN_DEG`` with no other way to
-take is never said, and bends a few metres apart are one manoeuvre (Klippel's
-wayfinding choremes: a jog through a doorway is one "turn", not two). Ways passed on the
-turn's side are counted ("the second corridor on your left": numerical chunking).
+"""The decision points of a walk: where a visitor must choose, and what they are told there,
+so the directions name an action only where a choice is made (:func:`manoeuvres`).
 """
 
 from __future__ import annotations
@@ -282,7 +274,17 @@ def _blocked_ahead(navgrid: NavGrid, at: np.ndarray, heading: float, reach_m: fl
 def manoeuvres(
     walk: Walk, junctions: list[Junction], navgrid: NavGrid, graph: RouteGraph
 ) -> list[Manoeuvre]:
-    """The turns a visitor is told, in walking order (see the module docstring)."""
+    """The turns a visitor is told, in walking order.
+
+    Route descriptions that people follow name actions only where a choice is made (Denis'
+    skeletal descriptions): at a *junction*, where the walkable space branches (a node of
+    degree 3 or more of the route graph), or at a *corner*, where the way itself turns by at
+    least ``CORNER_DEG`` (in an open hall, where other ways are open all round,
+    ``MIN_TURN_DEG``). Between them the visitor follows the way. A bend under ``MIN_TURN_DEG``
+    with no other way to take is never said, and bends a few metres apart are one manoeuvre
+    (Klippel's wayfinding choremes: a jog through a doorway is one "turn", not two). Ways passed
+    on the turn's side are counted ("the second corridor on your left": numerical chunking).
+    """
     corners, cs = walk.corners, walk.corner_s
     # bends of the taut walk, grouped when a few metres apart
     groups: list[list[tuple[float, float, int]]] = []  # (s, turn, corner index)

@@ -1,16 +1,5 @@
-"""Route directions computed from the building: the walk, its decision points, then words.
-
-The walk is the navigation grid's shortest path from where the visitor stands to the
-destination, pulled taut (each leg in line of sight on free floor), so the staircase of grid
-cells becomes the few straight legs a person would describe. Its decision points
-(:mod:`svp.routes.decisions`: junctions of the route graph and corners of at least 45 degrees)
-are the only places a turn is said; each is told by a landmark seen on the way there
-(:mod:`svp.routes.anchors`), else by the end of the way ("at the end of the corridor"), else by
-counting ("the second corridor on your left"), else by the distance to it. The pointed
-landmark anchors the first step ("walk towards this sign"); the destination's landmark says on
-which hand the visitor arrives and, when others of its side come first, the ordinal ("the
-second on your left"). At most ``MAX_STEPS`` steps and ``MAX_WORDS`` words: a longer way is
-told up to a decision point where the visitor asks again (docs/directions.md says why).
+"""Route directions computed from the building: the walk, its decision points, then words, so
+the robot can tell a visitor the way from where they stand (:func:`compute_directions`).
 """
 
 from __future__ import annotations
@@ -169,7 +158,20 @@ def compute_directions(
     destination_landmark: str | None,
     predecessors: np.ndarray | None = None,
 ) -> Directions:
-    """Directions from ``start_xy`` to ``goal_xy`` (see the module docstring).
+    """Directions from ``start_xy`` to ``goal_xy``.
+
+    The walk is the navigation grid's shortest path from where the visitor stands to the
+    destination, pulled taut (each leg in line of sight on free floor), so the staircase of grid
+    cells becomes the few straight legs a person would describe. Its decision points
+    (:mod:`svp.routes.decisions`: junctions of the route graph and corners of at least 45
+    degrees) are the only places a turn is said; each is told by a landmark seen on the way
+    there (:mod:`svp.routes.anchors`), else by the end of the way ("at the end of the
+    corridor"), else by counting ("the second corridor on your left"), else by the distance to
+    it. The pointed landmark anchors the first step ("walk towards this sign"); the
+    destination's landmark says on which hand the visitor arrives and, when others of its side
+    come first, the ordinal ("the second on your left"). At most ``MAX_STEPS`` steps and
+    ``MAX_WORDS`` words: a longer way is told up to a decision point where the visitor asks
+    again (docs/directions.md says why).
 
     ``destination`` is what the visitor calls the place (its title); ``destination_landmark``
     marks it (its door, its front); ``predecessors`` (``NavGrid.predecessors_to(goal_xy)``)

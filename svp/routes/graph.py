@@ -1,10 +1,6 @@
-"""A route model of the building: the topological graph of its walkable space.
-
-The navigation grid's free space is thinned to its skeleton (scikit-image), whose pixels of
-degree other than two are the places where a walker decides (junctions, dead ends) and whose
-chains between them are the corridors and passages (networkx). Directions find their
-decision points on it (:mod:`svp.routes.decisions`): the junctions a walk goes through and
-the ways it does not take there.
+"""A route model of the building: the topological graph of its walkable space, on which the
+directions find their decision points (:mod:`svp.routes.decisions`): the junctions a walk goes
+through and the ways it does not take there.
 """
 
 from __future__ import annotations
@@ -84,7 +80,12 @@ class RouteGraph:
 
 
 def build_route_graph(navgrid: NavGrid) -> RouteGraph:
-    """The route graph of a navigation grid (see the module docstring)."""
+    """The route graph of a navigation grid.
+
+    The grid's free space is thinned to its skeleton (scikit-image), whose pixels of degree
+    other than two are the places where a walker decides (junctions, dead ends) and whose chains
+    between them are the corridors and passages (networkx).
+    """
     t0 = time.perf_counter()
     free = np.asarray(navgrid.free, dtype=bool)
     ny, nx_ = free.shape

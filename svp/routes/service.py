@@ -1,9 +1,5 @@
-"""Directions for a scenario's destinations, and T_Indic / C_Indic for every spot in play.
-
-One :class:`DirectionsService` per navigation grid: it builds the route graph once, keeps a
-shortest-path tree per destination, and caches the directions' duration and step count per
-(destination, cell), so eq. (1) can weigh, for each candidate placement, the directions the
-visitor would be given from there (the paper's T_Indic(l, X), C_Indic(l, X)).
+"""Directions for a scenario's destinations, and T_Indic / C_Indic for every spot in play, so
+eq. (1) can weigh, for each candidate placement, the directions the visitor would be given there.
 """
 
 from __future__ import annotations
@@ -45,7 +41,12 @@ MAX_GOALS = 64
 class DirectionsService:
     """Route directions over one scenario's navigation grid (thread-safe). With the
     visibility grid, the landmarks named at decision points are those the visitor sees on the
-    way there; without it, only the pointed one and the destination's are named."""
+    way there; without it, only the pointed one and the destination's are named.
+
+    One per navigation grid: it builds the route graph once, keeps a shortest-path tree per
+    destination, and caches the directions' duration and step count per (destination, cell):
+    the paper's T_Indic(l, X), C_Indic(l, X) for each candidate placement.
+    """
 
     def __init__(
         self, scenario: Scenario, navgrid: NavGrid, visibility: VisibilityGrid | None = None

@@ -1,9 +1,5 @@
 """Words from steps: the wording of each language is data (``wording/<language>.toml``), the
 sentences are built here, so another language is another file.
-
-A leg's length is said only when nothing else tells the visitor where it ends (Richter's
-context-specific directions): the next turn has no landmark, is not at the end of the way and
-counts no ways, or the walk ends where nothing marks the place.
 """
 
 from __future__ import annotations
@@ -116,7 +112,12 @@ class Wording:
 
     @staticmethod
     def says_distance(step: RouteStep, following: RouteStep | None) -> bool:
-        """Whether a leg's length is said: nothing at its end tells the visitor to stop."""
+        """Whether a leg's length is said: nothing at its end tells the visitor to stop.
+
+        A leg's length is said only when nothing else tells the visitor where it ends (Richter's
+        context-specific directions): the next turn has no landmark, is not at the end of the
+        way and counts no ways, or the walk ends where nothing marks the place.
+        """
         if following is None:
             return False
         if following.action in ("left", "right"):
