@@ -186,9 +186,9 @@ def test_exit_point_of_a_destination_off_the_grid(
 def _dense_reference(
     scenario: Scenario, *, resolution_m: float, agent_radius_m: float
 ) -> np.ndarray:
-    """The free-cell rule of build_navgrid decided on EVERY sub-cell at once and grown by scipy's exact
-    Euclidean distance transform, then sampled at the cell centres: the straightforward (and
-    memory-hungry) build the banded one must equal, cell for cell."""
+    """build_navgrid's free-cell rule decided on EVERY sub-cell at once and grown by scipy's
+    exact Euclidean distance transform, then sampled at the cell centres: the straightforward
+    (and memory-hungry) build the banded one must equal, cell for cell."""
     import trimesh
     from scipy import ndimage
 
