@@ -1,8 +1,6 @@
 """``python -m guide_agent``: the same as the ``guide-agent`` command."""
 
-import sys
-
-from guide_agent.cli import main
+from guide_agent.cli import entry
 
 if __name__ == "__main__":  # the grid builders' spawned workers import this module again
-    sys.exit(main())
+    entry()

@@ -10,9 +10,8 @@ import argparse
 import importlib
 import json
 import logging
+import os
 import sys
-
-from pydantic import BaseModel
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -27,7 +26,14 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: Commands with a job to finish, which exit 130 or 143 when a signal cuts them short (servers
+#: exit 0: a stop is how they end).
+JOBS = frozenset({"dialogue", "demo"})
+
+
 def _schema(_: argparse.Namespace) -> int:
+    from pydantic import BaseModel
+
     from guide_msgs import messages
 
     models: list[type[BaseModel]] = [
@@ -62,22 +68,49 @@ def _command_of(argv: list[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    words = sys.argv[1:] if argv is None else argv
-    parser = build_parser(_command_of(words))
-    args = parser.parse_args(words)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
-        format="%(asctime)s %(levelname).1s %(name)s: %(message)s",
-        stream=sys.stderr,
-    )
-    try:
-        return int(args._run(args))
-    except KeyboardInterrupt:
-        return 130
-    except (ValueError, OSError) as exc:  # bad input: one line, exit 2, never a traceback
-        print(f"guide-agent {args.command}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
+    """The ``guide-agent`` command: 0 on success and when a server is stopped by SIGINT or
+    SIGTERM, 2 on bad input (one line), what the subcommand says otherwise (docs/interfaces.md)."""
+    from guide_agent.signals import stop_on_signals
+
+    # first: a signal during the imports below must not raise half-way through one
+    with stop_on_signals() as stopped:
+        words = sys.argv[1:] if argv is None else argv
+        parser = build_parser(_command_of(words))
+        args = parser.parse_args(words)
+        logging.basicConfig(
+            level=logging.DEBUG if args.verbose else logging.INFO,
+            format="%(asctime)s %(levelname).1s %(name)s: %(message)s",
+            stream=sys.stderr,
+        )
+        if stopped.is_set():  # before the command began: a job was cut short, a server stopped
+            return stopped.exit_code() if args.command in JOBS else 0
+        try:
+            return int(args._run(args))
+        except KeyboardInterrupt:
+            return 130
+        except (ValueError, OSError) as exc:  # bad input: one line, exit 2, never a traceback
+            print(f"guide-agent {args.command}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
+
+
+def entry() -> None:
+    """The process: :func:`main`, then out without Python's finalisation.
+
+    Every command has closed its Zenoh sessions, stopped its children and closed its files when
+    :func:`main` returns. What is left are the Zenoh runtime's own native threads, which outlive
+    a closed session; Python's finalisation ends any thread that asks for the interpreter then
+    (``pthread_exit``), and such a thread unwinding through the binding's frames aborts the
+    process ("FATAL: exception not rethrown", exit 134: seen on about 1 kiosk stop in 80).
+    With nothing left to finalise, the process ends here instead."""
+    code = main()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -65,7 +65,8 @@ def _matcher(scenario: str | None) -> PlaceMatcher | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``guide-agent dialogue``: exit 0 when every request succeeded, 1 otherwise."""
+    """``guide-agent dialogue``: exit 0 when every request succeeded, 1 otherwise, 130 or 143
+    when SIGINT or SIGTERM cut it short."""
     from guide_agent.net.options import connect_options
     from guide_agent.net.transport import open_session
     from guide_agent.signals import sigterm_as_keyboard_interrupt, stop_on_signals
@@ -115,6 +116,6 @@ def run(args: argparse.Namespace) -> int:
         ok = len(results) == len(args.destination) and all(
             r.outcome == "succeeded" for r in results
         )
-        return 0 if ok else 1
+        return stopped.exit_code(0 if ok else 1)  # cut short by a signal: 130 or 143
     finally:
         session.close()

@@ -17,7 +17,7 @@ from guide_agent.kiosk.server import KioskServer
 from guide_agent.kiosk.suggest import Places
 from guide_agent.net.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
 from guide_agent.net.transport import open_session
-from guide_agent.signals import stop_on_signals
+from guide_agent.signals import stop_on_signals, stop_requested
 from guide_msgs.keys import Keys
 from svp.errors import SvpError
 from svp.scenario import Scenario, load_scenario
@@ -124,9 +124,10 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
     session = open_session(connect_options(args))
     try:
-        server = KioskServer(
-            create_app(session=session, settings=settings), host=args.host, port=args.port
-        )
+        app = create_app(session=session, settings=settings)  # loads the building
+        if stop_requested():
+            return 0
+        server = KioskServer(app, host=args.host, port=args.port)
         with stop_on_signals() as stopped:
             server.start()
             note = "  (pages need ?token=...)" if settings.token else ""

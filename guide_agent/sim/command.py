@@ -11,7 +11,7 @@ from pydantic import ValidationError
 
 from guide_agent.net.options import LEAF_LISTEN, add_zenoh_arguments, connect_options
 from guide_agent.net.transport import open_session
-from guide_agent.signals import stop_on_signals
+from guide_agent.signals import stop_on_signals, stop_requested
 from guide_agent.sim.config import WorldConfig, load_navgrid, load_scenario_or_fail
 from guide_agent.sim.motion import FollowPolicy
 from guide_agent.sim.node import World
@@ -108,6 +108,8 @@ def run(args: argparse.Namespace) -> int:
     except SvpError as exc:
         raise ValueError(str(exc)) from None
     keys = Keys(args.robot)
+    if stop_requested():
+        return 0
     session = open_session(connect_options(args))
     try:
         world = World(scenario=scenario, session=session, keys=keys, config=config, navgrid=navgrid)

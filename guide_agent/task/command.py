@@ -7,7 +7,7 @@ import logging
 from pathlib import Path
 
 from guide_agent.net.transport import DEFAULT_LISTEN
-from guide_agent.signals import stop_on_signals
+from guide_agent.signals import stop_on_signals, stop_requested
 from guide_agent.task.agent import GuideAgent
 from guide_agent.task.config import config_from_args
 from guide_agent.task.intake import RequestQueue
@@ -109,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.print_tree:
         try:  # grids now, not on the first request (building them may take minutes)
             log.info("loading the planner's grids for %s", scenario.name)
-            planner.prepare()  # grids, route graph, ray caster: not on the first request
+            if not stop_requested():
+                planner.prepare()  # grids, route graph, ray caster: not on the first request
         except (SvpError, ValueError, OSError) as exc:
             print(f"guide-agent run: error: {str(exc).splitlines()[0]}", file=sys.stderr)
             return 2
