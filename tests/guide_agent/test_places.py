@@ -197,6 +197,7 @@ def test_words_at_the_edge_of_the_threshold_are_decided_as_a_person_would(
     [
         ("larg hall", "large_hall"),  # holds "hall", but spells most of "large hall"
         ("the large hal", "large_hall"),
+        ("hall large", "large_hall"),  # all of its words, in another order
         ("bakery shop", "l1"),  # a word's whole name with more words still finds it
         ("the big hall", "hall"),
         ("lockers room", "lockers"),

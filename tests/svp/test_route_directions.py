@@ -88,6 +88,9 @@ def test_passes_are_said_while_the_six_steps_last_each_on_its_hand() -> None:
     assert [s.landmark for s in passes] == ["kiosk", "fountain"]
     # walking east the kiosk (south) is on the right; walking north the fountain (east) too
     assert [s.side for s in passes] == ["right", "right"]
+    # each is said where the visitor walks abreast of it
+    assert passes[0].at == pytest.approx((10.0, 1.35), abs=0.3)
+    assert passes[1].at == pytest.approx((21.0, 10.0), abs=0.3)
     assert "You pass the kiosk on your right" in d.text and "clock" not in d.text
 
 

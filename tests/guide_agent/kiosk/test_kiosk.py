@@ -409,14 +409,25 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
                 button.click()
         time.sleep(0.1)
     page.screenshot(animations="disabled", path=str(tmp_path / "kiosk-route.png"))
-    assert route_map.is_visible(), (  # what the visitor saw, and what the robot did
-        page.get_by_role("log").inner_text(),
-        [
-            f"{u['act']}{' (route)' if u.get('route') else ''}: {u['text'][:90]}"
-            for u in r.system.recorder.on("dialogue/say")
-        ],
-        r.system.recorder.on("task/result"),
-    )
+    if not route_map.is_visible():  # say what the visitor saw, and what the robot did
+        pytest.fail(
+            "\n".join(
+                [
+                    f"no route map; the page says {page.get_by_role('log').inner_text()!r}",
+                    *(
+                        f"robot {u['act']}{' (with a route)' if u.get('route') else ''}: "
+                        f"{u['text'][:100]}"
+                        for u in r.system.recorder.on("dialogue/say")
+                    ),
+                    *(
+                        f"status {s['phase']}: {s['detail']}"
+                        for s in r.system.recorder.on("task/status")
+                    ),
+                    *(f"result {x}" for x in r.system.recorder.on("task/result")),
+                ]
+            ),
+            pytrace=False,
+        )
     [said] = [u for u in r.system.recorder.on("dialogue/say") if u["act"] == "route"]
     assert said["route"] is not None
     expect(page.get_by_role("log")).to_contain_text(said["text"])  # said before it is shown
