@@ -382,7 +382,7 @@ def test_a_page_closed_mid_task_still_gets_its_one_result(
 
 @needs_browser
 def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
-    rig: Callable[..., Rig], browser: Any, tmp_path: Path
+    rig: Callable[..., Rig], browser: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     """The lockers' directions are computed: once the robot says them, the page shows the
     route map and a link to the phone page, whose steps are the words said, one per step, and
@@ -395,6 +395,7 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
     from playwright.sync_api import expect
     from pyzbar.pyzbar import decode
 
+    caplog.set_level(logging.INFO, logger="guide_agent.kiosk")
     public = "http://192.0.2.10:8080"
     r = rig(token=TOKEN, public_url=public)
     page = new_page(browser, r.page_url())
@@ -424,6 +425,11 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
                         for s in r.system.recorder.on("task/status")
                     ),
                     *(f"result {x}" for x in r.system.recorder.on("task/result")),
+                    *(
+                        f"log {rec.name}: {rec.getMessage()[:160]}"
+                        for rec in caplog.records
+                        if rec.name.startswith("guide_agent.kiosk")
+                    ),
                 ]
             ),
             pytrace=False,
