@@ -1,8 +1,4 @@
-"""``guide-agent``: the supervisor, its simulated world and dialogue, and the end-to-end demo.
-
-Each subcommand lives in its own module and exposes ``add_arguments(parser)`` and
-``run(args) -> int``; this file only wires them. Bad input exits 2 with one line on stderr.
-"""
+"""``guide-agent``: the supervisor, its simulated world and dialogue, and the end-to-end demo."""
 
 from __future__ import annotations
 
@@ -47,7 +43,11 @@ def _schema(_: argparse.Namespace) -> int:
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; only ``command``'s module is imported (to add its options), so
-    ``guide-agent kiosk`` never loads the planner's mesh libraries, nor ``--help`` anything."""
+    ``guide-agent kiosk`` never loads the planner's mesh libraries, nor ``--help`` anything.
+
+    Each subcommand lives in its own module and exposes ``add_arguments(parser)`` and
+    ``run(args) -> int``; this file only wires them. Bad input exits 2 with one line on stderr.
+    """
     parser = argparse.ArgumentParser(prog="guide-agent", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -1,11 +1,5 @@
 """``guide-agent demo SCENARIO``: agent, simulated world and scripted dialogue as three OS
 processes on loopback, one scripted visitor, and a readable timeline of what happened.
-
-The demo's own Zenoh session is the one every child connects to (on a free port), so it hears
-everything from the first message on. It builds the scenario's grids once before starting the
-children (they then read them from the cache instead of building them three times), waits for
-the agent's and the sim's liveliness tokens before the dialogue starts, and always stops its
-children: SIGINT first, SIGKILL after a grace period.
 """
 
 from __future__ import annotations
@@ -93,7 +87,14 @@ class Child:
 
 
 class Demo:
-    """Runs the three processes and prints the timeline to ``out``."""
+    """Runs the three processes and prints the timeline to ``out``.
+
+    The demo's own Zenoh session is the one every child connects to (on a free port), so it hears
+    everything from the first message on. It builds the scenario's grids once before starting the
+    children (they then read them from the cache instead of building them three times), waits for
+    the agent's and the sim's liveliness tokens before the dialogue starts, and always stops its
+    children: SIGINT first, SIGKILL after a grace period.
+    """
 
     def __init__(self, *, args: argparse.Namespace, out: TextIO) -> None:
         self.args = args

@@ -1,37 +1,5 @@
-"""What people call places: a typed or spoken phrase resolved to a scenario destination.
-
-Each destination is known by its ``name`` (``l2``, ``meeting_room``), its ``title`` ("Bookshop")
-and its ``aliases`` ("books", "bookstore"); see ``DestinationSpec`` and docs/interfaces.md. A
-:class:`PlaceMatcher` built from the scenario scores a phrase against every one of those words
-with rapidfuzz and returns the best destination and the closest few, so a dialogue can ask
-"did you mean ...?" and the agent can serve "bokshop" as the bookshop.
-
-Normalisation (both sides): lower case, accents dropped, anything not a letter or digit is a
-space (``meeting_room`` is "meeting room"), a few filler words dropped ("where is the bookshop
-please" is "bookshop"), and a plural ``s`` dropped from words of four letters or more ("toys"
-is "toy", "lockers" is "locker"). A phrase that is only filler words is kept as it is.
-
-Score (0-100) of a phrase against one of a destination's words, the highest of:
-
-* ``fuzz.ratio``: the whole phrase with a typo or two ("bokshop" ~ "bookshop": 93);
-* ``fuzz.token_set_ratio``: the same words in another order, or one side's words all among the
-  other's ("shoe" ~ "shoe shop", "office" ~ "office 1"); a phrase holding all of a word's words
-  and more counts at most as a word's start (90), so "larg hall" is the large hall, not "hall";
-* for phrases of at least :data:`MIN_PREFIX_CHARS` characters, :data:`PREFIX_WEIGHT` x the
-  ratio against the start of each word ("books" ~ "bookshop": 90, "elev" ~ "elevators": 90);
-  not its middle ("ice" is not "office"), and not for shorter phrases ("x" is not "exit").
-
-Only a phrase equal to one of the words after normalisation scores 100; any other score is
-capped at 99. A destination's score is its best word's.
-
-Decision: the best destination is the answer when it scores at least :data:`THRESHOLD` and no
-other destination scores within :data:`AMBIGUITY_MARGIN` of it (a destination scoring 100 is
-only rivalled by another scoring 100, so "hall" is the destination called "hall" even when
-another one is the "large hall"); otherwise there is no answer, and the closest
-:data:`SUGGESTIONS` destinations (every close rival, when ambiguous) are the suggestions ("did
-you mean ...?"). The threshold, 80, sits between what a typo or two, a plural or a word's
-start score on the built-in places (85-95) and what unrelated words score (at most 75 in the
-tests: "bar" ~ "bread"; "moon", "pizza" and "zzz" stay below 55).
+"""What people call places: resolves a typed or spoken phrase ("bokshop", "where are the toys")
+to a scenario destination, or to a few "did you mean ...?" suggestions, for dialogues and the agent.
 """
 
 from __future__ import annotations
@@ -64,7 +32,13 @@ _NOT_WORD = re.compile(r"[\W_]+")
 
 
 def normalize(text: str) -> str:
-    """The form phrases are compared in (module docstring): "Where is the Café?" is "cafe"."""
+    """The form phrases are compared in: "Where is the Café?" is "cafe".
+
+    Both sides are normalised: lower case, accents dropped, anything not a letter or digit is a
+    space (``meeting_room`` is "meeting room"), a few filler words dropped ("where is the bookshop
+    please" is "bookshop"), and a plural ``s`` dropped from words of four letters or more ("toys"
+    is "toy", "lockers" is "locker"). A phrase that is only filler words is kept as it is.
+    """
     decomposed = unicodedata.normalize("NFKD", text.casefold())
     bare = "".join(c for c in decomposed if not unicodedata.combining(c))
     words = _NOT_WORD.sub(" ", bare).split()
@@ -80,7 +54,18 @@ def _singular(word: str) -> str:
 
 
 def score(phrase: str, word: str) -> float:
-    """Score of a normalised ``phrase`` against a normalised ``word`` (module docstring)."""
+    """Score (0-100) of a normalised ``phrase`` against a normalised ``word``, the highest of:
+
+    * ``fuzz.ratio``: the whole phrase with a typo or two ("bokshop" ~ "bookshop": 93);
+    * ``fuzz.token_set_ratio``: the same words in another order, or one side's words all among the
+      other's ("shoe" ~ "shoe shop", "office" ~ "office 1"); a phrase holding all of a word's words
+      and more counts at most as a word's start (90), so "larg hall" is the large hall, not "hall";
+    * for phrases of at least :data:`MIN_PREFIX_CHARS` characters, :data:`PREFIX_WEIGHT` x the
+      ratio against the start of each word ("books" ~ "bookshop": 90, "elev" ~ "elevators": 90);
+      not its middle ("ice" is not "office"), and not for shorter phrases ("x" is not "exit").
+
+    Only a phrase equal to the word scores 100; any other score is capped at 99.
+    """
     if not phrase or not word:
         return 0.0
     if phrase == word:
@@ -159,7 +144,15 @@ class _Place:
 
 
 class PlaceMatcher:
-    """Resolves phrases to the destinations of one scenario (module docstring)."""
+    """Resolves phrases to the destinations of one scenario.
+
+    Each destination is known by its ``name`` (``l2``, ``meeting_room``), its ``title``
+    ("Bookshop") and its ``aliases`` ("books", "bookstore"); see ``DestinationSpec`` and
+    docs/interfaces.md. A phrase is scored (:func:`score`, after :func:`normalize`) against every
+    one of those words with rapidfuzz; a destination's score is its best word's. :meth:`match`
+    returns the best destination and the closest few, so a dialogue can ask "did you mean ...?"
+    and the agent can serve "bokshop" as the bookshop.
+    """
 
     def __init__(
         self,
@@ -204,7 +197,18 @@ class PlaceMatcher:
         return ranked
 
     def match(self, text: str) -> PlaceMatch:
-        """The destination ``text`` means, or None with the closest few (module docstring)."""
+        """The destination ``text`` means, or None with the closest few.
+
+        The best destination is the answer when it scores at least ``threshold``
+        (:data:`THRESHOLD`) and no other destination scores within ``margin``
+        (:data:`AMBIGUITY_MARGIN`) of it (a destination scoring 100 is only rivalled by another
+        scoring 100, so "hall" is the destination called "hall" even when another one is the
+        "large hall"); otherwise there is no answer, and the closest ``suggestions``
+        (:data:`SUGGESTIONS`) destinations (every close rival, when ambiguous) are the
+        suggestions ("did you mean ...?"). The threshold, 80, sits between what a typo or two, a
+        plural or a word's start score on the built-in places (85-95) and what unrelated words
+        score (at most 75 in the tests: "bar" ~ "bread"; "moon", "pizza" and "zzz" stay below 55).
+        """
         if text in self._by_name:  # a destination name as it is: no fuzz
             place = self._by_name[text]
             exact = Candidate(name=text, spoken=place.spoken, score=100.0, word=normalize(text))

@@ -243,3 +243,15 @@ def test_the_command_imports_only_the_subcommand_it_runs() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_every_module_says_why_it_exists_in_three_lines_or_fewer() -> None:
+    """A module's docstring says why it exists; the detail lives with the code it describes."""
+    long = {}
+    for name, path in _modules().items():
+        doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8")), clean=False)
+        if doc is None:
+            long[name] = 0
+        elif len(doc.strip().splitlines()) > 3:
+            long[name] = len(doc.strip().splitlines())
+    assert long == {}

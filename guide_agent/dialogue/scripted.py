@@ -1,16 +1,4 @@
-"""A simulated dialogue: asks the robot the way, prints what it says and answers its questions.
-
-Scripted (a list of destinations asked in turn, a list of answers) for tests and the demo, or
-interactive from the keyboard. Requests go out one at a time: the next one only after the
-previous one's TaskResult, as a queue of visitors at a desk would.
-
-When it knows the scenario (``guide-agent dialogue SCENARIO``), what the visitor types is
-resolved to a destination name before it is sent (title, aliases, typos:
-guide_agent/places.py): "books" asks for the bookshop. Words that match no destination well
-enough (or several) are not sent: the dialogue says "did you mean ...?" with the closest
-destinations, and the interactive one asks again. Without a scenario the words go as typed and
-the agent resolves them (or rejects them, naming the closest destinations).
-"""
+"""A simulated dialogue: asks the robot the way, prints what it says and answers its questions."""
 
 from __future__ import annotations
 
@@ -98,6 +86,17 @@ class ScriptedDialogue:
 
     ``check_seen`` takes the next scripted answer if it is ``seen``/``not_seen`` (default
     ``seen``); ``ask_to_follow`` takes it if it is ``yes``/``no`` (default ``yes``).
+
+    Scripted (a list of destinations asked in turn, a list of answers) for tests and the demo, or
+    interactive from the keyboard. Requests go out one at a time: the next one only after the
+    previous one's TaskResult, as a queue of visitors at a desk would.
+
+    When it knows the scenario (``guide-agent dialogue SCENARIO``), what the visitor types is
+    resolved to a destination name before it is sent (title, aliases, typos:
+    guide_agent/places.py): "books" asks for the bookshop. Words that match no destination well
+    enough (or several) are not sent: the dialogue says "did you mean ...?" with the closest
+    destinations, and the interactive one asks again. Without a scenario the words go as typed and
+    the agent resolves them (or rejects them, naming the closest destinations).
     """
 
     def __init__(

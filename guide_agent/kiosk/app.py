@@ -1,21 +1,4 @@
-"""The kiosk's web application (Starlette): the pages, their websockets, a state route.
-
-Routes:
-
-* ``GET /`` — the visitor page (``static/kiosk.html``);
-* ``GET /operator`` — the operator page (``static/operator.html``);
-* ``GET /static/...`` — their scripts and styles;
-* ``GET /api/state`` — ``{"robot", "ready", "busy", "visitors", "operators"}`` (JSON);
-* ``GET /route/{request_id}`` — the route told for that request, for a phone: the map and the
-  steps as text; ``/route/{request_id}/map.svg`` the map (role img, "Route map"), and with a
-  public URL ``/route/{request_id}/qr.png`` the QR code of the phone page's public address;
-* ``WS /ws/kiosk`` — a visitor page (messages in ``guide_agent/kiosk/models.py``);
-* ``WS /ws/operator`` — an operator page.
-
-The Zenoh bridge, the desk and the watch are made in the app's lifespan, on the server's event
-loop; a ticker there sends poses to operators at 10 Hz and lets the desk give up on requests
-that never got a result. Every route and websocket goes through the token gate (auth.py).
-"""
+"""The kiosk's web application (Starlette): the pages, their websockets, a state route."""
 
 from __future__ import annotations
 
@@ -128,7 +111,24 @@ class StateOut(BaseModel):
 
 
 def create_app(*, session: zenoh.Session, settings: KioskSettings) -> Starlette:
-    """The app; its lifespan opens the Zenoh bridge on ``session`` (which stays the caller's)."""
+    """The app; its lifespan opens the Zenoh bridge on ``session`` (which stays the caller's).
+
+    Routes:
+
+    * ``GET /`` — the visitor page (``static/kiosk.html``);
+    * ``GET /operator`` — the operator page (``static/operator.html``);
+    * ``GET /static/...`` — their scripts and styles;
+    * ``GET /api/state`` — ``{"robot", "ready", "busy", "visitors", "operators"}`` (JSON);
+    * ``GET /route/{request_id}`` — the route told for that request, for a phone: the map and the
+      steps as text; ``/route/{request_id}/map.svg`` the map (role img, "Route map"), and with a
+      public URL ``/route/{request_id}/qr.png`` the QR code of the phone page's public address;
+    * ``WS /ws/kiosk`` — a visitor page (messages in ``guide_agent/kiosk/models.py``);
+    * ``WS /ws/operator`` — an operator page.
+
+    The Zenoh bridge, the desk and the watch are made in the app's lifespan, on the server's event
+    loop; a ticker there sends poses to operators at 10 Hz and lets the desk give up on requests
+    that never got a result. Every route and websocket goes through the token gate (auth.py).
+    """
     state: dict[str, object] = {}
 
     @contextlib.asynccontextmanager

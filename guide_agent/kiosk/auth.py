@@ -1,14 +1,4 @@
-"""Who may open the kiosk's pages: loopback only, unless a token guards every route.
-
-The server binds to 127.0.0.1 by default. Another ``--host`` is refused (one line) unless a
-token is given; with a token, every route and websocket asks for it, as the ``token`` query
-parameter, an ``Authorization: Bearer`` header or an ``X-Kiosk-Token`` header; a page opened
-with ``?token=`` gets it back as an HttpOnly cookie, so its scripts, styles and websockets
-need nothing more. A request without it gets 401; a websocket is refused before it opens.
-Websockets from another origin (a web page elsewhere driving the visitor's browser) are
-refused with or without a token. A route's phone page is also opened by that route's own key
-(``?key=``, :func:`route_key`), which opens nothing else.
-"""
+"""Who may open the kiosk's pages: loopback only, unless a token guards every route."""
 
 from __future__ import annotations
 
@@ -91,8 +81,18 @@ def same_origin(scope: Scope) -> bool:
 
 
 class TokenGate:
-    """ASGI middleware: the token on every http request and websocket (module docstring);
-    ``token`` None lets everything through but still refuses cross-origin websockets."""
+    """ASGI middleware: the token on every http request and websocket;
+    ``token`` None lets everything through but still refuses cross-origin websockets.
+
+    The server binds to 127.0.0.1 by default. Another ``--host`` is refused (one line) unless a
+    token is given; with a token, every route and websocket asks for it, as the ``token`` query
+    parameter, an ``Authorization: Bearer`` header or an ``X-Kiosk-Token`` header; a page opened
+    with ``?token=`` gets it back as an HttpOnly cookie, so its scripts, styles and websockets
+    need nothing more. A request without it gets 401; a websocket is refused before it opens.
+    Websockets from another origin (a web page elsewhere driving the visitor's browser) are
+    refused with or without a token. A route's phone page is also opened by that route's own key
+    (``?key=``, :func:`route_key`), which opens nothing else.
+    """
 
     def __init__(self, app: ASGIApp, *, token: str | None) -> None:
         self.app = app

@@ -1,21 +1,5 @@
 """The kiosk's Zenoh side: it plays the dialogue's part for the agent and listens to the
 robot for the operator.
-
-Publishes GuidanceRequest on ``dialogue/request`` and VisitorAnswer on ``dialogue/answer``;
-subscribes to ``dialogue/say``, ``task/status``, ``task/result`` (for the desk and the
-operator) and to ``dialogue/request``, ``dialogue/answer``, ``task/plan``, ``task/tree``,
-``nav/state``, ``perception/human/*`` and the liveliness tokens ``alive/*`` (for the operator).
-Holds the tokens ``alive/dialogue`` (the agent watches its dialogue: while the kiosk runs,
-its visitors' tasks go on, whether their pages are open or not) and ``alive/kiosk``.
-
-Delivery (docs/interfaces.md): requests and answers go out through AdvancedPublishers and the
-robot's words, phases and results come in through AdvancedSubscribers (guide_agent/net/delivery.py;
-live only: no history from before the kiosk started), so a link that drops for a few seconds
-loses none of them; what only the operator sees comes through plain subscribers.
-
-Zenoh callbacks run on Zenoh's threads: each decodes its sample (a malformed one is logged
-and dropped) and hands the message to the event loop with ``call_soon_threadsafe``, where the
-desk and the watch live.
 """
 
 from __future__ import annotations
@@ -52,7 +36,25 @@ M = TypeVar("M", bound=BaseModel)
 
 
 class Bridge:
-    """Zenoh in and out for one desk and one watch (module docstring)."""
+    """Zenoh in and out for one desk and one watch.
+
+    Publishes GuidanceRequest on ``dialogue/request`` and VisitorAnswer on ``dialogue/answer``;
+    subscribes to ``dialogue/say``, ``task/status``, ``task/result`` (for the desk and the
+    operator) and to ``dialogue/request``, ``dialogue/answer``, ``task/plan``, ``task/tree``,
+    ``nav/state``, ``perception/human/*`` and the liveliness tokens ``alive/*`` (for the operator).
+    Holds the tokens ``alive/dialogue`` (the agent watches its dialogue: while the kiosk runs,
+    its visitors' tasks go on, whether their pages are open or not) and ``alive/kiosk``.
+
+    Delivery (docs/interfaces.md): requests and answers go out through AdvancedPublishers and the
+    robot's words, phases and results come in through AdvancedSubscribers
+    (guide_agent/net/delivery.py; live only: no history from before the kiosk started), so a link
+    that drops for a few seconds loses none of them; what only the operator sees comes through plain
+    subscribers.
+
+    Zenoh callbacks run on Zenoh's threads: each decodes its sample (a malformed one is logged
+    and dropped) and hands the message to the event loop with ``call_soon_threadsafe``, where the
+    desk and the watch live.
+    """
 
     def __init__(
         self,

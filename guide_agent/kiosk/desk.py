@@ -1,17 +1,5 @@
 """The kiosk's visitor desk: one visitor's task at a time, server-side, and every request's
 result waited for.
-
-The pages are views; the desk holds the truth. A page that asks while another visitor's task
-runs is told the robot is busy (whatever tab or device it is). A request goes out only when
-the agent is up (it holds its liveliness token) and the words name a destination; otherwise
-the page gets a notice or the closest destinations. Once a request is out the desk keeps it
-until its TaskResult comes, whether or not its page is still open: a visitor who walks away
-(closes the page) leaves a task that goes on and ends, and its result is logged. The desk
-only gives up on a request when the agent goes away or after ``task_timeout_s`` without a
-result (then it logs an error and frees itself).
-
-Everything here runs on the server's event loop (the Zenoh side hands messages over with
-``call_soon_threadsafe``): no locks.
 """
 
 from __future__ import annotations
@@ -108,8 +96,21 @@ class Task:
 
 
 class Desk:
-    """The visitor side of the kiosk (module docstring). ``places`` None: the words go out as
-    typed and the agent resolves them (no suggestions)."""
+    """The visitor side of the kiosk. ``places`` None: the words go out as
+    typed and the agent resolves them (no suggestions).
+
+    The pages are views; the desk holds the truth. A page that asks while another visitor's task
+    runs is told the robot is busy (whatever tab or device it is). A request goes out only when
+    the agent is up (it holds its liveliness token) and the words name a destination; otherwise
+    the page gets a notice or the closest destinations. Once a request is out the desk keeps it
+    until its TaskResult comes, whether or not its page is still open: a visitor who walks away
+    (closes the page) leaves a task that goes on and ends, and its result is logged. The desk
+    only gives up on a request when the agent goes away or after ``task_timeout_s`` without a
+    result (then it logs an error and frees itself).
+
+    Everything here runs on the server's event loop (the Zenoh side hands messages over with
+    ``call_soon_threadsafe``): no locks.
+    """
 
     def __init__(
         self,

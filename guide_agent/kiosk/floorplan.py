@@ -1,10 +1,4 @@
-"""The operator's top-down map of a scenario: walls, where the robot cannot stand, places.
-
-Walls are the mesh cut by a horizontal plane at :data:`CUT_HEIGHT_M` above the floor (crisp
-lines, railings and counters included); the navigation grid (built from the mesh, under a
-second for the built-in scenarios) gives the cells where the robot cannot stand, drawn as
-runs of cells per row, and the paths of a plan (shortest paths on free floor, simplified).
-"""
+"""The operator's top-down map of a scenario: walls, where the robot cannot stand, places."""
 
 from __future__ import annotations
 
@@ -64,7 +58,13 @@ def blocked_runs(navgrid: NavGrid) -> list[Rect]:
 
 
 class FloorMap:
-    """The map of one scenario (``plan``) and the navigation grid its paths are drawn on."""
+    """The map of one scenario (``plan``) and the navigation grid its paths are drawn on.
+
+    Walls are the mesh cut by a horizontal plane at :data:`CUT_HEIGHT_M` above the floor (crisp
+    lines, railings and counters included); the navigation grid (built from the mesh, under a
+    second for the built-in scenarios) gives the cells where the robot cannot stand, drawn as
+    runs of cells per row, and the paths of a plan (shortest paths on free floor, simplified).
+    """
 
     def __init__(self, scenario: Scenario, *, navgrid: NavGrid | None = None) -> None:
         self.scenario = scenario

@@ -1,8 +1,6 @@
-"""The kiosk's websocket messages, in and out: JSON objects with a ``type``, one model each.
-
-Defined once here; the pages' scripts (``static/*.js``) speak exactly these. What a page sends
-is validated with :data:`KIOSK_IN` (a malformed one gets an ``error`` back, the connection
-stays); what the server sends is built from these models only.
+"""The kiosk's websocket messages, in and out: JSON objects with a ``type``, one model each, defined
+once here; the pages' scripts (``static/*.js``) speak exactly these. What a page sends is checked
+with :data:`KIOSK_IN` (a malformed one gets an ``error``, the connection stays).
 """
 
 from __future__ import annotations

@@ -1,9 +1,6 @@
 """The route a visitor was told, where they would rather look than listen: a floor-plan picture
 (SVG) with the walls, where they stood, the path, the numbered steps and the destination, and
 a small page for their phone with the same map and the steps as text.
-
-The kiosk keeps the last ``KEEP_ROUTES`` routes it heard (``route`` utterances that carry a
-path), each under its request id; the pages are drawn from those when asked.
 """
 
 from __future__ import annotations
@@ -39,7 +36,11 @@ class RouteSheet:
 
 
 class RouteSheets:
-    """The routes heard, by request id (thread-safe, bounded)."""
+    """The routes heard, by request id (thread-safe, bounded).
+
+    The kiosk keeps the last ``KEEP_ROUTES`` routes it heard (``route`` utterances that carry a
+    path), each under its request id; the pages are drawn from those when asked.
+    """
 
     def __init__(self, keep: int = KEEP_ROUTES) -> None:
         self.keep = keep

@@ -1,10 +1,4 @@
-"""Serving the kiosk app with uvicorn on a thread of its own.
-
-On its own thread so that the process's signals stay with ``guide_agent/signals.py`` (uvicorn
-on the main thread would take SIGINT/SIGTERM over and re-raise them after its shutdown, before
-the Zenoh session is closed). The listening socket is bound here, before the thread starts, so
-a port in use is an OSError at once and port 0 gives a free port whose number is known.
-"""
+"""Serving the kiosk app with uvicorn on a thread of its own."""
 
 from __future__ import annotations
 
@@ -38,7 +32,13 @@ def bind(host: str, port: int) -> socket.socket:
 
 
 class KioskServer:
-    """uvicorn serving ``app`` on ``host:port`` until :meth:`stop` (module docstring)."""
+    """uvicorn serving ``app`` on ``host:port`` until :meth:`stop`.
+
+    On its own thread so that the process's signals stay with ``guide_agent/signals.py`` (uvicorn
+    on the main thread would take SIGINT/SIGTERM over and re-raise them after its shutdown, before
+    the Zenoh session is closed). The listening socket is bound here, before the thread starts, so
+    a port in use is an OSError at once and port 0 gives a free port whose number is known.
+    """
 
     def __init__(self, app: ASGIApp, *, host: str = "127.0.0.1", port: int = 0) -> None:
         self.host = host

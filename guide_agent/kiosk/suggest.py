@@ -1,13 +1,4 @@
-"""What the kiosk offers as a visitor types, and what a typed phrase asks for.
-
-Suggestions come from the destinations' titles and aliases (never their internal names, which
-visitors do not know): a title or alias with a word that starts with what was typed ("bo":
-Bookshop; "cof": Cafe, by its alias "coffee"), then the fuzzy matches of
-:class:`guide_agent.places.PlaceMatcher` for typos ("bokshop"), best first, at most
-:data:`MAX_SUGGESTIONS`. What a visitor asks for is resolved exactly as the dialogue and the
-agent resolve it (``PlaceMatcher.match``); words that match no destination give the closest
-ones instead of a request.
-"""
+"""What the kiosk offers as a visitor types, and what a typed phrase asks for."""
 
 from __future__ import annotations
 
@@ -32,7 +23,16 @@ class _Words:
 
 
 class Places:
-    """The destinations of one scenario, as a visitor at the kiosk names them."""
+    """The destinations of one scenario, as a visitor at the kiosk names them.
+
+    Suggestions come from the destinations' titles and aliases (never their internal names, which
+    visitors do not know): a title or alias with a word that starts with what was typed ("bo":
+    Bookshop; "cof": Cafe, by its alias "coffee"), then the fuzzy matches of
+    :class:`guide_agent.places.PlaceMatcher` for typos ("bokshop"), best first, at most
+    :data:`MAX_SUGGESTIONS`. What a visitor asks for is resolved exactly as the dialogue and the
+    agent resolve it (``PlaceMatcher.match``); words that match no destination give the closest
+    ones instead of a request.
+    """
 
     def __init__(self, destinations: list[DestinationSpec]) -> None:
         self.matcher = PlaceMatcher(destinations)

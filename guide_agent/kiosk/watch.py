@@ -1,11 +1,5 @@
 """The operator's view of the robot: what it hears and says, turned into the operator page's
 messages (guide_agent/kiosk/models.py) and handed to every open operator page.
-
-State kept: the latest robot and visitor poses (sent at most :data:`WORLD_HZ` times a second,
-only when they moved), the task in service's destination, its current plan (triangle and
-paths), the directions given, the tree snapshot, which peers hold their liveliness token, and
-the last :data:`MAX_EVENTS` timeline events (a page that opens late gets them). Runs on the
-server's event loop, like the desk.
 """
 
 from __future__ import annotations
@@ -66,7 +60,14 @@ def _pose(x: float, y: float, yaw: float) -> PoseOut:
 
 
 class Watch:
-    """Everything the operator page shows (module docstring)."""
+    """Everything the operator page shows.
+
+    State kept: the latest robot and visitor poses (sent at most :data:`WORLD_HZ` times a second,
+    only when they moved), the task in service's destination, its current plan (triangle and
+    paths), the directions given, the tree snapshot, which peers hold their liveliness token, and
+    the last :data:`MAX_EVENTS` timeline events (a page that opens late gets them). Runs on the
+    server's event loop, like the desk.
+    """
 
     def __init__(
         self,

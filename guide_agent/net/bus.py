@@ -1,15 +1,5 @@
 """The agent's Zenoh bus: the behaviours' :class:`behaviours.port.WorldPort` over Zenoh, plus the
-guidance-request intake and the agent's own publishing (results, status). Every declaration the
-agent makes goes through it (the plan queryable and the peers' liveliness subscriber too), so
-one :meth:`Bus.close` releases them all.
-
-Behaviours never block a tick, so nothing here waits. Where only the latest samples matter
-(navigation, perception, gestures, answers) the Zenoh callback decodes each sample as it comes
-and keeps the valid ones in a bounded ring, so every malformed payload is logged, one line
-each, however fast they arrive; guidance requests, none of which may be lost, go through a
-``FifoChannel`` (Zenoh holds back the sender when it is full) that :meth:`Inbox.drain` empties
-with ``try_recv``. Malformed payloads are decoded by :func:`guide_agent.net.transport.decode`,
-which logs one line and drops them.
+guidance-request intake and the agent's own publishing (results, status).
 """
 
 from __future__ import annotations
@@ -142,7 +132,19 @@ class Bus:
 
     Delivery (docs/interfaces.md): ``dialogue/say``, ``task/status`` and ``task/result`` go out
     through AdvancedPublishers and ``dialogue/request`` and ``dialogue/answer`` come in through
-    AdvancedSubscribers, so a link that drops for a few seconds loses nothing."""
+    AdvancedSubscribers, so a link that drops for a few seconds loses nothing.
+
+    Every declaration the agent makes goes through the bus (the plan queryable and the peers'
+    liveliness subscriber too), so one :meth:`Bus.close` releases them all.
+
+    Behaviours never block a tick, so nothing here waits. Where only the latest samples matter
+    (navigation, perception, gestures, answers) the Zenoh callback decodes each sample as it comes
+    and keeps the valid ones in a bounded ring, so every malformed payload is logged, one line
+    each, however fast they arrive; guidance requests, none of which may be lost, go through a
+    ``FifoChannel`` (Zenoh holds back the sender when it is full) that :meth:`Inbox.drain` empties
+    with ``try_recv``. Malformed payloads are decoded by :func:`guide_agent.net.transport.decode`,
+    which logs one line and drops them.
+    """
 
     def __init__(
         self,

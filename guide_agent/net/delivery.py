@@ -1,16 +1,4 @@
-"""Delivery that survives a link drop: zenoh-ext's AdvancedPublisher and AdvancedSubscriber.
-
-On Wi-Fi, through a router, a link drops for seconds and a plain publication made meanwhile is
-lost for good (docs/sources.md). The keys whose every sample matters (docs/interfaces.md,
-"Delivery") go out through an AdvancedPublisher that keeps a cache of its latest samples, sends
-a heartbeat so subscribers can see they missed the last one, and announces itself (publisher
-detection); they are read through an AdvancedSubscriber that asks late-found publishers for
-their history and recovers missed samples from their caches. A subscriber gets each sample once:
-the extension tracks each publisher's sequence numbers.
-
-What it does not do: dedupe across a publisher's restart (a restarted process is a new
-publisher; its cache starts empty) — the agent's ledger dedupes requests by request_id.
-"""
+"""Delivery that survives a link drop: zenoh-ext's AdvancedPublisher and AdvancedSubscriber."""
 
 from __future__ import annotations
 
@@ -35,7 +23,19 @@ class DeliveryConfig:
     docs/RELIABILITY.md). ``history``: a subscriber asks the publishers it finds for what they
     published before it came (off for a listener that must only react to what happens from now
     on, e.g. the simulated world; missed samples are still recovered). There is no age limit
-    on history: peers do not timestamp their samples, so zenoh-ext could not apply one."""
+    on history: peers do not timestamp their samples, so zenoh-ext could not apply one.
+
+    On Wi-Fi, through a router, a link drops for seconds and a plain publication made meanwhile is
+    lost for good (docs/sources.md). The keys whose every sample matters (docs/interfaces.md,
+    "Delivery") go out through an AdvancedPublisher that keeps a cache of its latest samples, sends
+    a heartbeat so subscribers can see they missed the last one, and announces itself (publisher
+    detection); they are read through an AdvancedSubscriber that asks late-found publishers for
+    their history and recovers missed samples from their caches. A subscriber gets each sample once:
+    the extension tracks each publisher's sequence numbers.
+
+    What it does not do: dedupe across a publisher's restart (a restarted process is a new
+    publisher; its cache starts empty) — the agent's ledger dedupes requests by request_id.
+    """
 
     cache_samples: int = CACHE_SAMPLES
     heartbeat_s: float = HEARTBEAT_S

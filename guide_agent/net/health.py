@@ -1,16 +1,4 @@
-"""Watching the agent's peers through their liveliness tokens ``guide/{r}/alive/{component}``.
-
-Zenoh reports a token's key once when the first token on it appears and once when the last one
-goes (a killed process within milliseconds, a frozen one after the lease), so a set of alive
-components is all the state there is. A component counts as *down* only after it was seen alive
-and then went away: a deployment whose perception or dialogue holds no token is never judged by
-its tokens (the silence timeouts of the behaviours still apply there).
-
-A peer across a Wi-Fi link or a router (the dialogue screen) loses its token whenever the link
-drops for a moment, and delivery recovers what was said meanwhile (guide_agent/net/delivery.py): a
-component with a *grace* counts as down only once it has been gone for that long, and an
-absence shorter than its grace is no death at all.
-"""
+"""Watching the agent's peers through their liveliness tokens ``guide/{r}/alive/{component}``."""
 
 from __future__ import annotations
 
@@ -41,7 +29,19 @@ class PeerWatch:
     """Which components hold their liveliness token now, fed by a liveliness subscriber with
     history (so tokens declared before the agent started count too). ``grace_s``: wall
     seconds a component may be gone before it counts as down (absent: 0). Thread-safe: Zenoh
-    threads write, the tick thread reads."""
+    threads write, the tick thread reads.
+
+    Zenoh reports a token's key once when the first token on it appears and once when the last one
+    goes (a killed process within milliseconds, a frozen one after the lease), so a set of alive
+    components is all the state there is. A component counts as *down* only after it was seen alive
+    and then went away: a deployment whose perception or dialogue holds no token is never judged by
+    its tokens (the silence timeouts of the behaviours still apply there).
+
+    A peer across a Wi-Fi link or a router (the dialogue screen) loses its token whenever the link
+    drops for a moment, and delivery recovers what was said meanwhile (guide_agent/net/delivery.py):
+    a component with a *grace* counts as down only once it has been gone for that long, and an
+    absence shorter than its grace is no death at all.
+    """
 
     def __init__(
         self,

@@ -1,7 +1,7 @@
-"""Command-line options every Zenoh process of the guide task shares (docs/interfaces.md).
-
-Kept apart from ``cli.py`` so that a subcommand's module never imports the command that
-wires it (imports run one way: cli -> subcommands -> options -> transport)."""
+"""Command-line options every Zenoh process of the guide task shares (docs/interfaces.md), apart
+from ``cli.py`` so that a subcommand's module never imports the command that wires it (imports
+run one way: cli -> subcommands -> options -> transport).
+"""
 
 from __future__ import annotations
 

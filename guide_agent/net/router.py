@@ -1,12 +1,4 @@
-"""``guide-agent router``: a Zenoh router for a deployment across machines.
-
-The robot's agent and sim run as peers on the robot; the dialogue screen, a kiosk in the hall
-and a remote operator are clients of a router (or peers that connect to it) over Wi-Fi. No
-router binary is on PyPI or Debian (docs/sources.md): this is zenoh-python in router mode, with its
-listen endpoints and the access-control and TLS configuration of docs/SECURITY.md passed with
-``--zenoh-config``. Its own connect endpoints (another site's router) are retried for as long
-as it runs, like every session's (guide_agent/net/transport.py).
-"""
+"""``guide-agent router``: a Zenoh router for a deployment across machines."""
 
 from __future__ import annotations
 
@@ -55,7 +47,15 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Route until SIGINT/SIGTERM; exit 2 with one line when the router cannot start."""
+    """Route until SIGINT/SIGTERM; exit 2 with one line when the router cannot start.
+
+    The robot's agent and sim run as peers on the robot; the dialogue screen, a kiosk in the hall
+    and a remote operator are clients of a router (or peers that connect to it) over Wi-Fi. No
+    router binary is on PyPI or Debian (docs/sources.md): this is zenoh-python in router mode, with
+    its listen endpoints and the access-control and TLS configuration of docs/SECURITY.md passed
+    with ``--zenoh-config``. Its own connect endpoints (another site's router) are retried for as
+    long as it runs, like every session's (guide_agent/net/transport.py).
+    """
     options = options_from_args(args)
     try:
         session = open_session(options)

@@ -1,13 +1,5 @@
-"""What a recording holds, on which channel and with which schema (docs/interfaces.md, "Recording").
-
-Every Zenoh message is recorded on a channel named after its key, as the JSON it came in, with
-its pydantic model's JSON Schema (schema name ``guide_msgs.<Model>``). Beside them, Foxglove's
-well-known schemas, protobuf-encoded as foxglove-sdk writes them: the robot's and the task's
-visitor's poses (``foxglove.PoseInFrame`` on ``pose/robot`` and ``pose/visitor``) and the
-building (``foxglove.SceneUpdate`` on ``scene/building``). A payload that fails its model is
-kept on ``recording/malformed`` (what went wrong may be exactly that payload).
-
-Pure names and models: the writer (recorder.py) and the reader (replay.py) share them.
+"""What a recording holds, on which channel and with which schema (docs/interfaces.md,
+"Recording"): pure names and models, shared by the writer (recorder.py) and the reader (replay.py).
 """
 
 from __future__ import annotations
@@ -90,7 +82,15 @@ def json_schema_bytes(model: type[BaseModel]) -> bytes:
 
 @dataclass(frozen=True)
 class Topics:
-    """Channel names of one robot's recordings."""
+    """Channel names of one robot's recordings.
+
+    Every Zenoh message is recorded on a channel named after its key, as the JSON it came in, with
+    its pydantic model's JSON Schema (schema name ``guide_msgs.<Model>``). Beside them, Foxglove's
+    well-known schemas, protobuf-encoded as foxglove-sdk writes them: the robot's and the task's
+    visitor's poses (``foxglove.PoseInFrame`` on ``pose/robot`` and ``pose/visitor``) and the
+    building (``foxglove.SceneUpdate`` on ``scene/building``). A payload that fails its model is
+    kept on ``recording/malformed`` (what went wrong may be exactly that payload).
+    """
 
     keys: Keys
 

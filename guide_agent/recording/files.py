@@ -1,8 +1,5 @@
-"""Names of the recorded files, and finding a task's file once the recorder has closed it.
-
-A file is named ``<UTC time>_<request id>.mcap`` (``20250101T120000.123Z_visitor-1-ab12.mcap``):
-sorted by name is sorted by time, and the request id, reduced to safe characters, says whose
-task it holds. No foxglove or mcap import: the demo uses this to say where the files are.
+"""Names of the recorded files, and finding a task's file once the recorder has closed it; no
+foxglove or mcap import, so that the demo can use it to say where the files are.
 """
 
 from __future__ import annotations
@@ -27,7 +24,12 @@ def safe_id(request_id: str) -> str:
 
 def file_name(request_id: str, *, at_ns: int, attempt: int = 0) -> str:
     """The file of a task that starts ``at_ns`` (ns since the epoch); ``attempt`` > 0 when a
-    file of that name already exists."""
+    file of that name already exists.
+
+    A file is named ``<UTC time>_<request id>.mcap`` (``20250101T120000.123Z_visitor-1-ab12.mcap``):
+    sorted by name is sorted by time, and the request id, reduced to safe characters, says whose
+    task it holds.
+    """
     seconds, ns = divmod(at_ns, 1_000_000_000)
     stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(seconds)) + f".{ns // 1_000_000:03d}Z"
     again = f"-{attempt}" if attempt else ""

@@ -1,30 +1,5 @@
 """The recorder of ``guide-agent run --record DIR``: one MCAP file per task (docs/interfaces.md,
 "Recording"), written with foxglove-sdk, so that an engineer can replay what went wrong.
-
-It listens on the agent's own session with its own subscriber on ``guide/{r}/**``; the Zenoh
-callback only stamps each sample with its receive time (``time.time_ns()``, never going back)
-and queues it, and one writer thread does the rest, off the tick thread. Whatever fails in
-there (a full disk, a bug) is logged in one line and drops that task's file; the agent never
-notices.
-
-When a file opens and closes:
-
-- A task's file opens at the first ``task/status`` naming a request (the agent has taken it
-  into service) and closes at that request's ``task/result``. Everything heard on
-  ``guide/{r}/**`` meanwhile goes in, other visitors' requests and busy rejections included:
-  that is what the robot lived through.
-- What arrived of that request before (the request itself while it waited in the queue, an
-  utterance published in the same tick) and the last robot and visitor states are written at
-  the file's start, with their own receive times; then the building, once.
-- A request that never enters service (rejected at once: unknown destination, busy) gets a
-  small file of its own (request, apology, result, building) when no task's file is open;
-  while one is, it is in that file and gets none, so a burst of rejections cannot flood DIR.
-  The agent can answer such a request before the recorder's subscriber hears the request
-  itself (two callbacks of one sample, on two threads): its small file then waits up to
-  ``LATE_REQUEST_WAIT_S`` for it, and stamps it just before the answer it caused.
-
-Memory is bounded: the queue (samples and bytes; beyond, samples are dropped and counted in
-the file's metadata), what is kept of waiting requests, the channels and the ids remembered.
 """
 
 from __future__ import annotations
@@ -91,7 +66,7 @@ MAX_LISTED_FILES = 1000
 MAX_STAMP_S = 4_000_000_000.0
 #: wall seconds :meth:`Recorder.stop` waits for the writer to finish the queue
 STOP_TIMEOUT_S = 10.0
-#: wall seconds a rejection heard before its own request waits for it (module docstring)
+#: wall seconds a rejection heard before its own request waits for it (:class:`Recorder`)
 LATE_REQUEST_WAIT_S = 1.0
 
 
@@ -185,7 +160,33 @@ def prepare_directory(directory: Path) -> Path:
 
 
 class Recorder:
-    """Records each task heard on ``guide/{r}/**`` of ``session`` into ``directory``."""
+    """Records each task heard on ``guide/{r}/**`` of ``session`` into ``directory``.
+
+    It listens on the agent's own session with its own subscriber on ``guide/{r}/**``; the Zenoh
+    callback only stamps each sample with its receive time (``time.time_ns()``, never going back)
+    and queues it, and one writer thread does the rest, off the tick thread. Whatever fails in
+    there (a full disk, a bug) is logged in one line and drops that task's file; the agent never
+    notices.
+
+    When a file opens and closes:
+
+    - A task's file opens at the first ``task/status`` naming a request (the agent has taken it
+      into service) and closes at that request's ``task/result``. Everything heard on
+      ``guide/{r}/**`` meanwhile goes in, other visitors' requests and busy rejections included:
+      that is what the robot lived through.
+    - What arrived of that request before (the request itself while it waited in the queue, an
+      utterance published in the same tick) and the last robot and visitor states are written at
+      the file's start, with their own receive times; then the building, once.
+    - A request that never enters service (rejected at once: unknown destination, busy) gets a
+      small file of its own (request, apology, result, building) when no task's file is open;
+      while one is, it is in that file and gets none, so a burst of rejections cannot flood DIR.
+      The agent can answer such a request before the recorder's subscriber hears the request
+      itself (two callbacks of one sample, on two threads): its small file then waits up to
+      ``LATE_REQUEST_WAIT_S`` for it, and stamps it just before the answer it caused.
+
+    Memory is bounded: the queue (samples and bytes; beyond, samples are dropped and counted in
+    the file's metadata), what is kept of waiting requests, the channels and the ids remembered.
+    """
 
     def __init__(
         self,

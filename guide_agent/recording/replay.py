@@ -1,12 +1,5 @@
 """``guide-agent replay FILE``: the timeline of one recorded task, read back with the ``mcap``
 package's reader, for the engineer who wants to see what went wrong without opening Foxglove.
-
-One line per message that says something, in log-time order: the offset from the file's first
-message, the channel (after ``guide/{r}/``) and what happened, worded as the demo's timeline
-words it (what was said, the phase, the plan's placements, the outcome). The 10 Hz streams
-make a line only when something changes; the Foxglove channels (poses, the building) are
-counted in the header, not listed. ``--json`` prints everything as one JSON object instead.
-A missing, corrupt or truncated file exits 2 with one line.
 """
 
 from __future__ import annotations
@@ -186,7 +179,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Exit 0 with the timeline on stdout; 2 (one line) for a missing or corrupt file."""
+    """Exit 0 with the timeline on stdout; 2 (one line) for a missing or corrupt file.
+
+    One line per message that says something, in log-time order: the offset from the file's first
+    message, the channel (after ``guide/{r}/``) and what happened, worded as the demo's timeline
+    words it (what was said, the phase, the plan's placements, the outcome). The 10 Hz streams
+    make a line only when something changes; the Foxglove channels (poses, the building) are
+    counted in the header, not listed. ``--json`` prints everything as one JSON object instead.
+    A missing, corrupt or truncated file exits 2 with one line.
+    """
     recording = read_recording(args.file)
     if args.json:
         print(json.dumps(timeline_json(recording), indent=1))

@@ -1,10 +1,5 @@
 """The building and the poses as Foxglove's well-known messages (foxglove-sdk), so that
 Foxglove's 3D panel shows the task where it happened.
-
-The scene (``foxglove.SceneUpdate``) is one entity ``building`` holding every face of the
-scenario's mesh, in the scenario frame: faces of no landmark grey, faces of a landmark orange
-(two triangle lists, so the triangle count is the mesh's), then one entity per landmark with
-its name over its centre, one per destination with its title at its position, and the base.
 """
 
 from __future__ import annotations
@@ -96,7 +91,13 @@ def _label(
 
 
 def building_scene(scenario: Scenario) -> tuple[SceneUpdate, SceneFacts]:
-    """The scenario's mesh, landmarks, destinations and base as one SceneUpdate."""
+    """The scenario's mesh, landmarks, destinations and base as one SceneUpdate.
+
+    The scene (``foxglove.SceneUpdate``) is one entity ``building`` holding every face of the
+    scenario's mesh, in the scenario frame: faces of no landmark grey, faces of a landmark orange
+    (two triangle lists, so the triangle count is the mesh's), then one entity per landmark with
+    its name over its centre, one per destination with its title at its position, and the base.
+    """
     mesh = scenario.mesh
     vertices = np.asarray(mesh.vertices, dtype=float)
     faces = np.asarray(mesh.faces, dtype=np.int64)

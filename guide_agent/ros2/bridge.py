@@ -1,16 +1,5 @@
 """The bridge on both sides: a Zenoh session under ``guide/{r}/`` and an rclpy node in the
 robot's namespace, standing in for the simulator (it holds ``alive/sim``).
-
-Threads: Zenoh callbacks and the rclpy executor's thread only queue what they get; one bridge
-thread owns all state (the Nav2 goal, the gesture, the visitor's track), decodes, publishes
-both ways and keeps the clocks: NavState at ``rate_hz``, a gesture's end after its hold, the
-goal Nav2 never took, the visitor's track gone stale. Bad input on either side is one log
-line and a dropped message, never a stopped bridge.
-
-Zenoh in: nav/goal, nav/cancel, gesture/point, gesture/cancel, dialogue/say, dialogue/request,
-task/status, task/plan. Zenoh out: nav/state, gesture/state, perception/human/{visitor}.
-ROS 2 (docs/interfaces.md, "ROS 2"): out goal_pose, point_at, speech, svp/markers, svp/route and
-the cancel_goal service; in amcl_pose, visitor_pose, navigate_to_pose/_action/status.
 """
 
 from __future__ import annotations
@@ -112,7 +101,19 @@ class _Gesture:
 
 
 class Ros2Bridge:
-    """Serves one robot's Zenoh keys from a ROS 2 graph until ``stop()``."""
+    """Serves one robot's Zenoh keys from a ROS 2 graph until ``stop()``.
+
+    Threads: Zenoh callbacks and the rclpy executor's thread only queue what they get; one bridge
+    thread owns all state (the Nav2 goal, the gesture, the visitor's track), decodes, publishes
+    both ways and keeps the clocks: NavState at ``rate_hz``, a gesture's end after its hold, the
+    goal Nav2 never took, the visitor's track gone stale. Bad input on either side is one log
+    line and a dropped message, never a stopped bridge.
+
+    Zenoh in: nav/goal, nav/cancel, gesture/point, gesture/cancel, dialogue/say, dialogue/request,
+    task/status, task/plan. Zenoh out: nav/state, gesture/state, perception/human/{visitor}.
+    ROS 2 (docs/interfaces.md, "ROS 2"): out goal_pose, point_at, speech, svp/markers, svp/route and
+    the cancel_goal service; in amcl_pose, visitor_pose, navigate_to_pose/_action/status.
+    """
 
     def __init__(
         self, *, scenario: Scenario, session: zenoh.Session, keys: Keys, config: BridgeConfig

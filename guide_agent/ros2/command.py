@@ -1,5 +1,4 @@
 """``guide-agent ros2 SCENARIO``: the bridge between the robot's Zenoh keys and its ROS 2 graph.
-
 ROS 2 is imported only when the command runs: without the ``[ros2]`` extra, every other
 command works and this one says how to install it, in one line.
 """

@@ -1,7 +1,6 @@
-"""ROS 2 messages to and from plain numbers: poses, headers, paths, the action's status array.
-
-The map frame is the scenario's frame (x, y as in the scenario, z up, REP 103): align the
-scenario's mesh with the robot's map once and both speak the same coordinates.
+"""ROS 2 messages to and from plain numbers: poses, headers, paths, the action's status array. The
+map frame is the scenario's frame (x, y as in the scenario, z up, REP 103): align the scenario's
+mesh with the robot's map once and both speak the same coordinates.
 """
 
 from __future__ import annotations

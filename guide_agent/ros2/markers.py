@@ -1,11 +1,5 @@
 """What RViz shows of a plan (``svp/markers``): both placements as the bodies the planner
 used, the landmark's box, the pointing triangle and the route.
-
-Namespaces name the parts, so a display or a test can pick one: ``guide`` and ``visitor``
-(id 0: the body, a cylinder as tall as the eye; id 1: an arrow along the heading),
-``landmark`` (id 0: its bounding box, id 1: its name), ``pointing`` (the triangle from the
-robot's eye to the landmark's centre to the visitor's eye) and ``route``. Each plan's array
-starts with DELETEALL, so what RViz shows is always the last plan.
 """
 
 from __future__ import annotations
@@ -73,7 +67,14 @@ def _point(xyz: Sequence[float]) -> Point:
 def plan_markers(
     plan: TaskPlan, *, scenario: Scenario, frame_id: str, now_s: float
 ) -> MarkerArray | None:
-    """The markers of a plan with a placement (None for a plan without one)."""
+    """The markers of a plan with a placement (None for a plan without one).
+
+    Namespaces name the parts, so a display or a test can pick one: ``guide`` and ``visitor``
+    (id 0: the body, a cylinder as tall as the eye; id 1: an arrow along the heading),
+    ``landmark`` (id 0: its bounding box, id 1: its name), ``pointing`` (the triangle from the
+    robot's eye to the landmark's centre to the visitor's eye) and ``route``. Each plan's array
+    starts with DELETEALL, so what RViz shows is always the last plan.
+    """
     result, request = plan.result, plan.request
     if result.guide is None or result.visitor is None or result.landmark is None:
         return None

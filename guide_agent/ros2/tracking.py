@@ -1,11 +1,5 @@
 """What the bridge keeps between ROS 2 messages, as pure logic (no ROS, no Zenoh, no clock):
 which Nav2 goal is ours and how it ends, and the visitor's track.
-
-A goal sent on ``goal_pose`` gets no id back: Nav2's BT navigator turns it into an action goal
-of its own. So ours is the first goal id that appears on ``navigate_to_pose/_action/status``
-after we sent it and was not there before; its terminal status is our NavState. A goal that
-appears after ours while ours still runs is someone else's (RViz, a fleet manager): Nav2 has
-pre-empted ours, and the agent hears ``aborted``, whatever Nav2 later says of it.
 """
 
 from __future__ import annotations
@@ -66,7 +60,14 @@ class GoalTracker:
     (as ``{goal id bytes: status code}``); ``tick`` now and then for the goal Nav2 never took.
     Each returns the report that changed (``None`` when nothing did). ``cancel`` returns the
     Nav2 id to cancel, or ``None`` when Nav2 has not taken the goal yet (it is cancelled as
-    soon as it has)."""
+    soon as it has).
+
+    A goal sent on ``goal_pose`` gets no id back: Nav2's BT navigator turns it into an action goal
+    of its own. So ours is the first goal id that appears on ``navigate_to_pose/_action/status``
+    after we sent it and was not there before; its terminal status is our NavState. A goal that
+    appears after ours while ours still runs is someone else's (RViz, a fleet manager): Nav2 has
+    pre-empted ours, and the agent hears ``aborted``, whatever Nav2 later says of it.
+    """
 
     taken_timeout_s: float = GOAL_TAKEN_TIMEOUT_S
     _goal: _Goal | None = None

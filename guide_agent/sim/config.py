@@ -1,7 +1,6 @@
-"""What a simulated world is built from: its configuration, the scenario and its grid.
-
-Validated once here (pydantic at the boundary), so the world and its node only ever see
-values that make sense.
+"""What a simulated world is built from: its configuration, the scenario and its grid, validated
+once here (pydantic at the boundary), so the world and its node only ever see values that make
+sense.
 """
 
 from __future__ import annotations

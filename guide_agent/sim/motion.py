@@ -1,7 +1,6 @@
-"""How bodies move in the simulated world: polylines on the navigation grid at a speed.
-
-Plain numpy, no Zenoh and no clock: a Mover only moves when told how much time passed, so the
-world (and a test) decides what a step is.
+"""How bodies move in the simulated world: polylines on the navigation grid at a speed. Plain numpy,
+no Zenoh and no clock: a Mover only moves when told how much time passed, so the world (and a
+test) decides what a step is.
 """
 
 from __future__ import annotations

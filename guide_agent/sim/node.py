@@ -1,14 +1,4 @@
-"""The simulated world on Zenoh: subscriptions in, the step thread, publications out.
-
-Every Zenoh callback only queues the raw sample, so a path search never runs on a Zenoh
-thread; one step thread decodes it, steps the pure world (``world.SimWorld``) by the wall time
-since the last step times ``time_scale``, feeds it the message and publishes what it says. A
-lock serialises the world between that thread and readers of ``snapshot()``.
-
-Keys (``guide_msgs.keys``): subscribes to nav/goal, nav/cancel, gesture/point,
-gesture/cancel, dialogue/say, dialogue/request and task/result; publishes
-perception/human/{visitor}, nav/state and gesture/state; holds alive/sim.
-"""
+"""The simulated world on Zenoh: subscriptions in, the step thread, publications out."""
 
 from __future__ import annotations
 
@@ -50,7 +40,17 @@ class World:
     """Serves one ``SimWorld`` over a Zenoh session until ``stop()``.
 
     Bad configuration (unknown preset, a start off the grid) is a one-line ValueError here,
-    before anything is declared on the session."""
+    before anything is declared on the session.
+
+    Every Zenoh callback only queues the raw sample, so a path search never runs on a Zenoh
+    thread; one step thread decodes it, steps the pure world (``world.SimWorld``) by the wall time
+    since the last step times ``time_scale``, feeds it the message and publishes what it says. A
+    lock serialises the world between that thread and readers of ``snapshot()``.
+
+    Keys (``guide_msgs.keys``): subscribes to nav/goal, nav/cancel, gesture/point,
+    gesture/cancel, dialogue/say, dialogue/request and task/result; publishes
+    perception/human/{visitor}, nav/state and gesture/state; holds alive/sim.
+    """
 
     def __init__(
         self,

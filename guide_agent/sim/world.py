@@ -1,15 +1,4 @@
-"""The simulated world as a pure state machine: one robot, one visitor, goals and gestures.
-
-No Zenoh, no threads, no clock: time only passes through ``step(dt_s)``, and every message in
-(``handle``) or step out returns the messages it causes, each naming the key it goes on. So the
-node that serves it over Zenoh stays thin, and tests drive it step by step.
-
-The visitor stands still until the robot asks it to follow (``ask_to_follow`` with a
-``target``), then walks there as willingly as its follow policy says; after ``farewell`` it
-walks off toward its destination. HumanState and NavState go out every ``time_scale / rate_hz``
-world seconds (``rate_hz`` per wall second), NavState also at once on every goal change.
-Messages carry no stamp: the node stamps them with its clock when it publishes them.
-"""
+"""The simulated world as a pure state machine: one robot, one visitor, goals and gestures."""
 
 from __future__ import annotations
 
@@ -86,7 +75,18 @@ class SimWorld:
     """Simulated perception, navigation and gestures of one robot and one visitor.
 
     ``navgrid`` defaults to the scenario's cached grid at ``config.resolution_m``. Bad
-    configuration (unknown preset, a start off the grid) is a one-line ValueError here."""
+    configuration (unknown preset, a start off the grid) is a one-line ValueError here.
+
+    No Zenoh, no threads, no clock: time only passes through ``step(dt_s)``, and every message in
+    (``handle``) or step out returns the messages it causes, each naming the key it goes on. So the
+    node that serves it over Zenoh stays thin, and tests drive it step by step.
+
+    The visitor stands still until the robot asks it to follow (``ask_to_follow`` with a
+    ``target``), then walks there as willingly as its follow policy says; after ``farewell`` it
+    walks off toward its destination. HumanState and NavState go out every ``time_scale / rate_hz``
+    world seconds (``rate_hz`` per wall second), NavState also at once on every goal change.
+    Messages carry no stamp: the node stamps them with its clock when it publishes them.
+    """
 
     def __init__(
         self, *, scenario: Scenario, config: WorldConfig, navgrid: NavGrid | None = None

@@ -1,25 +1,5 @@
 """The guide agent: the behaviour tree of the guiding task, ticked over Zenoh, and the planner
 served as the ``guide/{r}/svp/plan`` queryable (``guide-agent run SCENARIO``).
-
-Threads: one tick thread owns the tree and every subscription (polled, never blocking); it
-ticks every ``tick_period_s``, and at once when a request or an answer arrives. One worker
-plans for the tree, another for the queryable (guide_agent/task/plan_service.py), so a slow query
-never delays the task.
-
-Request policy: a GuidanceRequest's destination is a scenario destination name, or words that
-match one (its title, an alias, a typo: guide_agent/places.py), served as that destination; one
-that matches none (or several) is ``rejected`` at once, the reason naming the closest
-destinations ("unknown destination 'xyz'; did you mean: ...?"); otherwise it waits in a FIFO
-queue of ``queue_size`` requests beside the one in service, and one more is ``rejected`` as
-busy. Every request gets exactly one TaskResult (guide_agent/task/ledger.py): served ones from the
-tree, rejected ones at intake, and whatever is left when the agent stops gets
-``failed``/``rejected`` with the reason "the agent stopped".
-
-Peers: the agent watches the liveliness tokens ``guide/{r}/alive/*``. When a watched peer
-(``watched_peers``: the sim and the dialogue) that held its token withdraws it, the task in
-service ends ``failed`` with the reason ("the sim died ...") at the next tick: its motion is
-cancelled, and the robot returns to base unless navigation itself died. Requests taken while a
-watched peer is down fail the same way; once it is back they are served again.
 """
 
 from __future__ import annotations
@@ -65,7 +45,28 @@ def apology(result: TaskResult) -> Utterance:
 
 class GuideAgent:
     """The supervisor: tree, tick thread, request intake; it owns the svp/plan queryable and
-    the ledger that gives each request its one TaskResult."""
+    the ledger that gives each request its one TaskResult.
+
+    Threads: one tick thread owns the tree and every subscription (polled, never blocking); it
+    ticks every ``tick_period_s``, and at once when a request or an answer arrives. One worker
+    plans for the tree, another for the queryable (guide_agent/task/plan_service.py), so a slow
+    query never delays the task.
+
+    Request policy: a GuidanceRequest's destination is a scenario destination name, or words that
+    match one (its title, an alias, a typo: guide_agent/places.py), served as that destination; one
+    that matches none (or several) is ``rejected`` at once, the reason naming the closest
+    destinations ("unknown destination 'xyz'; did you mean: ...?"); otherwise it waits in a FIFO
+    queue of ``queue_size`` requests beside the one in service, and one more is ``rejected`` as
+    busy. Every request gets exactly one TaskResult (guide_agent/task/ledger.py): served ones from
+    the tree, rejected ones at intake, and whatever is left when the agent stops gets
+    ``failed``/``rejected`` with the reason "the agent stopped".
+
+    Peers: the agent watches the liveliness tokens ``guide/{r}/alive/*``. When a watched peer
+    (``watched_peers``: the sim and the dialogue) that held its token withdraws it, the task in
+    service ends ``failed`` with the reason ("the sim died ...") at the next tick: its motion is
+    cancelled, and the robot returns to base unless navigation itself died. Requests taken while a
+    watched peer is down fail the same way; once it is back they are served again.
+    """
 
     def __init__(
         self,

@@ -1,8 +1,7 @@
-"""The agent's configuration: every wait and policy of ``guide-agent run``, with its default,
-and how the command line overrides a ``--config`` file.
-
-Its own module so that the tree (which reads it) and the agent (which builds the tree) never
-import each other."""
+"""The agent's configuration: every wait and policy of ``guide-agent run``, with its default, and
+how the command line overrides a ``--config`` file; its own module so that the tree (which reads
+it) and the agent (which builds the tree) never import each other.
+"""
 
 from __future__ import annotations
 

@@ -1,19 +1,6 @@
 """Exactly-once task results that survive a restart: every GuidanceRequest the agent accepts gets
 one TaskResult, a request_id seen twice is one request, and no result goes out for a request
 that was never accepted or already has its result (docs/interfaces.md).
-
-The ledger alone decides whether a result may go out, and sends it. It also knows which request
-the task serves (:meth:`ResultLedger.serve`, told by the intake when the tree takes one), so a
-task that ends without its result, or is cut short, still gets one. With a ``path``
-it is a small sqlite database (the standard library's) that the agent writes before it acts:
-a request is recorded when accepted, its result when sent. An agent that dies mid-task and is
-started again with the same file answers every request it still owed ``failed``, "the robot
-restarted" (:meth:`ResultLedger.recover`), and knows every request_id it has seen, so a
-request replayed from a dialogue's cache is not served twice.
-
-Crash window: a result is sent, then recorded. A crash between the two (microseconds) gives
-that request a second result ("the robot restarted") after the restart; recording first would
-instead lose the result for good, which is worse for a visitor.
 """
 
 from __future__ import annotations
@@ -60,7 +47,21 @@ class ResultLedger:
     ``send`` publishes a result; ``apologize`` tells the visitor why their request ends
     (``result.reason``) and is called just before ``send`` when asked for. ``path``: the
     sqlite file that keeps the ledger across restarts (None: in memory, for tests and
-    throwaway agents)."""
+    throwaway agents).
+
+    The ledger alone decides whether a result may go out, and sends it. It also knows which request
+    the task serves (:meth:`ResultLedger.serve`, told by the intake when the tree takes one), so a
+    task that ends without its result, or is cut short, still gets one. With a ``path``
+    it is a small sqlite database (the standard library's) that the agent writes before it acts:
+    a request is recorded when accepted, its result when sent. An agent that dies mid-task and is
+    started again with the same file answers every request it still owed ``failed``, "the robot
+    restarted" (:meth:`ResultLedger.recover`), and knows every request_id it has seen, so a
+    request replayed from a dialogue's cache is not served twice.
+
+    Crash window: a result is sent, then recorded. A crash between the two (microseconds) gives
+    that request a second result ("the robot restarted") after the restart; recording first would
+    instead lose the result for good, which is worse for a visitor.
+    """
 
     def __init__(
         self,

@@ -1,9 +1,6 @@
 """The planner served as the ``guide/{r}/svp/plan`` queryable: PlanRequest in the query payload,
 PlanResult in the reply, a one-line reply error on bad input (docs/interfaces.md).
-
-Its own worker thread and planner workers, apart from the task's, so a slow or hanging query
-never delays the task in service; a query is validated on the Zenoh thread, so bad input is
-answered at once and never waits behind a plan."""
+"""
 
 from __future__ import annotations
 
@@ -44,7 +41,12 @@ def served_resolutions_m(scenario: Scenario, params: PlannerParams | None) -> tu
 
 class PlanService:
     """Answers ``keys.svp_plan`` queries with ``planner``: one query planned at a time, each at
-    most ``plan_timeout_s`` of compute; at most ``max_pending`` wait, any more are "busy"."""
+    most ``plan_timeout_s`` of compute; at most ``max_pending`` wait, any more are "busy".
+
+    Its own worker thread and planner workers, apart from the task's, so a slow or hanging query
+    never delays the task in service; a query is validated on the Zenoh thread, so bad input is
+    answered at once and never waits behind a plan.
+    """
 
     def __init__(
         self,

@@ -1,28 +1,5 @@
 """The behaviour tree of the whole guiding task (paper §IV: guide, point, give the route, each
 step optional), built from the behaviours in ``behaviours/``.
-
-Shape (py_trees_ros style: a parallel root whose first branch copies perception onto the
-blackboard every tick, whose second branch is the task)::
-
-    Guide agent (parallel)
-    ├── Perception to blackboard
-    └── Guidance task (sequence)
-        ├── Take a request
-        └── Serve, else recover (selector)
-            ├── Serve: acknowledge, locate both, then show the way (selector):
-            │   ├── point and explain: plan and guide (re-planned a bounded number of times),
-            │   │   point until seen (again, then fallbacks), route if any (a second landmark
-            │   │   pointed at along the way when the computed directions turn near one)
-            │   └── walk the visitor there, when no placement worked or they did not see
-            │       (at most accompany_max_m), then "here we are"
-            │   then farewell, return to base, result succeeded
-            │   (beside it, "Peers alive" fails the moment a watched peer's liveliness token
-            │   goes: the running step is pre-empted, its motion cancelled)
-            └── Recover: apologize, return to base (unless navigation died), result failed
-                with the reason
-
-Optional steps are ``Selector(memory=True)[Check("not needed"), step]``: the Check's feedback
-says why a step was skipped.
 """
 
 from __future__ import annotations
@@ -108,7 +85,32 @@ def _visitor_pose(b: TaskBehaviour) -> Pose2 | None:
 class TreeBuilder:
     """Builds the task tree for one agent from its configuration alone: the context (port,
     planner, clock) comes later, through ``tree.setup(ctx=...)``, so a tree can be built and
-    printed with no middleware at all."""
+    printed with no middleware at all.
+
+    Shape (py_trees_ros style: a parallel root whose first branch copies perception onto the
+    blackboard every tick, whose second branch is the task)::
+
+        Guide agent (parallel)
+        ├── Perception to blackboard
+        └── Guidance task (sequence)
+            ├── Take a request
+            └── Serve, else recover (selector)
+                ├── Serve: acknowledge, locate both, then show the way (selector):
+                │   ├── point and explain: plan and guide (re-planned a bounded number of
+                │   │   times), point until seen (again, then fallbacks), route if any (a
+                │   │   second landmark pointed at along the way when the computed directions
+                │   │   turn near one)
+                │   └── walk the visitor there, when no placement worked or they did not see
+                │       (at most accompany_max_m), then "here we are"
+                │   then farewell, return to base, result succeeded
+                │   (beside it, "Peers alive" fails the moment a watched peer's liveliness token
+                │   goes: the running step is pre-empted, its motion cancelled)
+                └── Recover: apologize, return to base (unless navigation died), result failed
+                    with the reason
+
+    Optional steps are ``Selector(memory=True)[Check("not needed"), step]``: the Check's feedback
+    says why a step was skipped.
+    """
 
     def __init__(self, *, config: AgentConfig, queue: RequestSource) -> None:
         self.config = config

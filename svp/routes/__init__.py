@@ -1,0 +1,1 @@
+"""Route directions from the building: the walk, its decision points, the landmarks, the words."""
