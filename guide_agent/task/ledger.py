@@ -21,6 +21,8 @@ log = logging.getLogger(__name__)
 RESTARTED = "the robot restarted"
 #: Finished requests remembered (for deduplication) once the ledger grows past this.
 FINISHED_KEPT = 100_000
+#: The ledger file's layout (sqlite ``user_version``); a file from a newer one is refused.
+LEDGER_VERSION = 1
 #: Why a task that ended without a result (a bug in the tree) ends.
 NO_RESULT = "internal error: the task ended without a result"
 
@@ -80,14 +82,22 @@ class ResultLedger:
         try:
             if path is not None:
                 path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(
-                ":memory:" if path is None else str(path),
-                check_same_thread=False,  # the tick thread and stop() use it, under _lock
-                isolation_level=None,  # autocommit: each write is on disk when it returns
-            )
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(_SCHEMA)
+            try:
+                self._db = _open(path)
+            except sqlite3.OperationalError:  # cannot open or write it: not its content's fault
+                raise
+            except sqlite3.DatabaseError as exc:  # not a database, or a damaged one
+                if path is None or not path.is_file():
+                    raise
+                aside = _move_aside(path)
+                log.error(
+                    "the result ledger %s is damaged (%s): moved to %s, starting a new one; "
+                    "requests it owed a result are not known any more",
+                    path,
+                    exc,
+                    aside,
+                )
+                self._db = _open(path)
         except (sqlite3.Error, OSError) as exc:
             raise LedgerError(f"cannot use the result ledger {path}: {exc}") from exc
         #: the latest results sent (bounded: the agent runs for days)
@@ -231,3 +241,46 @@ class ResultLedger:
                 "(SELECT MAX(seq) FROM requests) - ?",
                 (self._finished_kept,),
             )
+
+
+def _open(path: Path | None) -> sqlite3.Connection:
+    """The ledger's database, checked: sqlite.DatabaseError when the file is not a database or
+    is damaged, LedgerError (one line) when a newer version of the agent wrote it."""
+    db = sqlite3.connect(
+        ":memory:" if path is None else str(path),
+        check_same_thread=False,  # the tick thread and stop() use it, under _lock
+        isolation_level=None,  # autocommit: each write is on disk when it returns
+    )
+    try:
+        (check,) = db.execute("PRAGMA quick_check").fetchone()
+        if check != "ok":
+            raise sqlite3.DatabaseError(f"integrity check: {check}")
+        (version,) = db.execute("PRAGMA user_version").fetchone()
+        if version > LEDGER_VERSION:
+            raise LedgerError(
+                f"the result ledger {path} was written by a newer agent (layout {version}, "
+                f"this one knows {LEDGER_VERSION}): use another --ledger, or a newer agent"
+            )
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=FULL")
+        db.executescript(_SCHEMA)
+        db.execute(f"PRAGMA user_version = {LEDGER_VERSION}")
+    except BaseException:
+        db.close()
+        raise
+    return db
+
+
+def _move_aside(path: Path) -> Path:
+    """Rename a damaged ledger (and its write-ahead log) out of the way; the new name."""
+    aside = path.with_name(f"{path.name}.damaged-{time.strftime('%Y%m%dT%H%M%S')}")
+    n = 1
+    while aside.exists():
+        n += 1
+        aside = path.with_name(f"{path.name}.damaged-{time.strftime('%Y%m%dT%H%M%S')}-{n}")
+    path.rename(aside)
+    for suffix in ("-wal", "-shm"):
+        side = path.with_name(path.name + suffix)
+        if side.exists():
+            side.rename(aside.with_name(aside.name + suffix))
+    return aside

@@ -157,11 +157,64 @@ def test_results_survive_a_restart(tmp_path: Path, outbox: Outbox) -> None:
     second.close()
 
 
-def test_a_ledger_file_that_is_not_one_fails_with_one_line(tmp_path: Path) -> None:
-    bad = tmp_path / "ledger.sqlite"
-    bad.write_bytes(b"not a database at all" * 100)
+def _garbage(path: Path) -> bytes:
+    data = b"not a database at all" * 100
+    path.write_bytes(data)
+    return data
+
+
+def _truncated(path: Path) -> bytes:
+    """A real ledger with 200 requests, cut in half as a power cut might leave it."""
+    ledger = ResultLedger(send=lambda r: None, apologize=lambda r: None, path=path)
+    for i in range(200):
+        ledger.accept(_request(f"r{i}-" + "x" * 100))
+    ledger.close()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    for side in path.parent.glob(path.name + "-*"):
+        side.unlink()
+    return data[: len(data) // 2]
+
+
+@pytest.mark.parametrize("damage", [_garbage, _truncated])
+def test_a_damaged_ledger_is_moved_aside_and_a_new_one_started(
+    tmp_path: Path, outbox: Outbox, caplog: pytest.LogCaptureFixture, damage: object
+) -> None:
+    path = tmp_path / "ledger.sqlite"
+    damaged = damage(path)  # type: ignore[operator]
+    with caplog.at_level(logging.ERROR, logger="guide_agent.task.ledger"):
+        ledger = ResultLedger(send=outbox.send, apologize=outbox.apologize, path=path)
+    [aside] = sorted(tmp_path.glob("ledger.sqlite.damaged-*"))
+    assert aside.read_bytes() == damaged  # kept, as it was, for whoever looks into it
+    [line] = [r.getMessage() for r in caplog.records]
+    assert "damaged" in line and str(aside) in line and "\n" not in line
+    assert ledger.accept(_request("r1")) and ledger.finish(_result("r1"))  # a working ledger
+    ledger.close()
+    again = ResultLedger(send=outbox.send, apologize=outbox.apologize, path=path)
+    assert again.accept(_request("r1")) is False  # the new one kept what it was told
+    again.close()
+
+
+def test_a_ledger_from_a_newer_agent_is_refused_with_one_line(tmp_path: Path) -> None:
+    import sqlite3
+
+    from guide_agent.task.ledger import LEDGER_VERSION
+
+    path = tmp_path / "ledger.sqlite"
+    ResultLedger(send=lambda r: None, apologize=lambda r: None, path=path).close()
+    with sqlite3.connect(path) as db:
+        db.execute(f"PRAGMA user_version = {LEDGER_VERSION + 1}")
+    with pytest.raises(LedgerError, match="newer agent") as info:
+        ResultLedger(send=lambda r: None, apologize=lambda r: None, path=path)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
+    assert sorted(tmp_path.glob("*damaged*")) == []  # refused, not moved aside
+
+
+def test_a_ledger_that_cannot_be_written_fails_with_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "ledger.sqlite"
+    path.mkdir()  # a folder where the file should be
     with pytest.raises(LedgerError, match="ledger.sqlite") as info:
-        ResultLedger(send=lambda r: None, apologize=lambda r: None, path=bad)
+        ResultLedger(send=lambda r: None, apologize=lambda r: None, path=path)
     assert "\n" not in str(info.value)
 
 
