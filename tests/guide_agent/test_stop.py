@@ -27,7 +27,11 @@ from guide_msgs.keys import Keys
 from guide_msgs.messages import GuidanceRequest
 from tests.guide_agent.conftest import TEST_RESOLUTION_M, Hall
 
-#: Instants per command (the issue's 20; SVP_STOP_INSTANTS=N for more or fewer).
+#: one worker runs the five in turn: each starts a process after another, and four at once on
+#: two cores would starve the suite's timing-sensitive tests (browsers, ROS 2 nodes)
+pytestmark = pytest.mark.xdist_group("stop")
+
+#: Instants per command (20; SVP_STOP_INSTANTS=N for more or fewer).
 INSTANTS = int(os.environ.get("SVP_STOP_INSTANTS", "20"))
 SEED = 25
 #: A clean exit withdraws the tokens at once; a process that dies leaves them for its lease
