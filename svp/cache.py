@@ -182,16 +182,101 @@ def save_grids(path: Path, grids: Grids, *, compress: bool = CACHE_COMPRESSED) -
     is written through a temporary file and ``os.replace``: two processes never read half a
     file.
     """
-    nav = grids.navgrid
+    arrays = _nav_arrays(grids.navgrid)
+    arrays.update(grids.visibility.to_arrays(prefix="vis_", quantise=True))
+    write_npz_atomic(path, arrays, compress=compress)
+
+
+def _nav_arrays(nav: NavGrid) -> dict[str, np.ndarray]:
     meta = {
         "format": CACHE_FORMAT_VERSION,
         "origin_xy": list(nav.origin_xy),
         "resolution_m": nav.resolution_m,
         "floor_z": nav.floor_z,
     }
-    arrays = {"nav_meta": np.array(json.dumps(meta)), "nav_free": nav.free}
-    arrays.update(grids.visibility.to_arrays(prefix="vis_", quantise=True))
-    write_npz_atomic(path, arrays, compress=compress)
+    return {"nav_meta": np.array(json.dumps(meta)), "nav_free": nav.free}
+
+
+def _read_navgrid(z: LazyNpz) -> NavGrid:
+    meta = json.loads(str(z["nav_meta"]))
+    if meta.get("format") != CACHE_FORMAT_VERSION:
+        raise ValueError(f"cache format {meta.get('format')} is not {CACHE_FORMAT_VERSION}")
+    return NavGrid(
+        origin_xy=(float(meta["origin_xy"][0]), float(meta["origin_xy"][1])),
+        resolution_m=float(meta["resolution_m"]),
+        free=np.array(z["nav_free"], dtype=bool),
+        floor_z=float(meta["floor_z"]),
+    )
+
+
+def _build_navgrid(scenario: Scenario, resolution_m: float) -> NavGrid:
+    return build_navgrid(
+        scenario,
+        resolution_m=resolution_m,
+        agent_radius_m=AGENT_RADIUS_M,
+        clearance_height_m=CLEARANCE_HEIGHT_M,
+        step_height_m=STEP_HEIGHT_M,
+    )
+
+
+def navgrid_key(scenario: Scenario, *, resolution_m: float) -> str:
+    """Hex digest naming the cache file of a navigation grid alone: the scenario's content,
+    the resolution, the agent's size and the code that builds it."""
+    h = hashlib.sha256()
+    for name in ("svp.scenario", "svp.navgrid"):
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise RuntimeError(f"cannot find the source of {name}")
+        h.update(code_fingerprint(Path(spec.origin).read_text()))
+    params = {
+        "format": CACHE_FORMAT_VERSION,
+        "content": scenario.content_hash,
+        "resolution_m": float(resolution_m),
+        "agent_radius_m": AGENT_RADIUS_M,
+        "clearance_height_m": CLEARANCE_HEIGHT_M,
+        "step_height_m": STEP_HEIGHT_M,
+        "code": h.hexdigest()[:16],
+    }
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()
+
+
+def load_or_build_navgrid(
+    scenario: Scenario, *, resolution_m: float | None = None, cache_dir: Path | None = None
+) -> NavGrid:
+    """The scenario's navigation grid alone, for processes that never plan (the simulated
+    world, the kiosk's map): read from the planner's cache file of the scenario's own grid
+    settings when there is one, else from its own small file, built and cached when missing.
+    Never builds a visibility grid (minutes on a large site)."""
+    res = float(resolution_m if resolution_m is not None else scenario.spec.grid.resolution_m)
+    if not res > 0.0:
+        raise ValueError(f"resolution_m must be positive, not {res}")
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    heights = [float(h) for h in scenario.spec.grid.eye_heights_m]
+    full = cache_path(
+        scenario,
+        cache_key(scenario, resolution_m=res, eye_heights_m=heights, backend="ray"),
+        directory,
+    )
+    own = cache_path(scenario, "nav-" + navgrid_key(scenario, resolution_m=res), directory)
+    for path in (full, own):
+        if not path.is_file():
+            continue
+        try:
+            with LazyNpz(path) as z:
+                nav = _read_navgrid(z)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            log.warning("cache file %s is unreadable (%s): not using it", path, exc)
+        else:
+            log.info("navigation grid of %s loaded from %s", scenario.name, path)
+            return nav
+    t0 = time.perf_counter()
+    nav = _build_navgrid(scenario, res)
+    try:
+        write_npz_atomic(own, _nav_arrays(nav))
+    except OSError as exc:  # a read-only or full cache: the grid still serves this process
+        log.warning("navigation grid of %s not cached (%s)", scenario.name, exc)
+    log.info("navigation grid of %s built in %.1f s", scenario.name, time.perf_counter() - t0)
+    return nav
 
 
 def load_grids(path: Path) -> Grids:
@@ -203,15 +288,7 @@ def load_grids(path: Path) -> Grids:
     """
     z = LazyNpz(path)
     try:
-        meta = json.loads(str(z["nav_meta"]))
-        if meta.get("format") != CACHE_FORMAT_VERSION:
-            raise ValueError(f"cache format {meta.get('format')} is not {CACHE_FORMAT_VERSION}")
-        nav = NavGrid(
-            origin_xy=(float(meta["origin_xy"][0]), float(meta["origin_xy"][1])),
-            resolution_m=float(meta["resolution_m"]),
-            free=np.array(z["nav_free"], dtype=bool),
-            floor_z=float(meta["floor_z"]),
-        )
+        nav = _read_navgrid(z)
         vis = VisibilityGrid.from_arrays(z, prefix="vis_", lazy=True)
         if vis.shape != nav.shape:
             raise ValueError("visibility and navigation grids differ in shape")
@@ -260,13 +337,7 @@ def load_or_build_grids(
             log.info("grids of %s loaded from %s", scenario.name, path)
             return grids
     t0 = time.perf_counter()
-    nav = build_navgrid(
-        scenario,
-        resolution_m=res,
-        agent_radius_m=AGENT_RADIUS_M,
-        clearance_height_m=CLEARANCE_HEIGHT_M,
-        step_height_m=STEP_HEIGHT_M,
-    )
+    nav = _build_navgrid(scenario, res)
     vis = build_vis(  # type: ignore[operator]
         scenario,
         nav,

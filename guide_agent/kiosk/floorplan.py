@@ -8,8 +8,9 @@ import numpy as np
 from shapely.geometry import LineString
 
 from guide_agent.kiosk.models import XY, FloorPlan, Place
+from svp.cache import load_or_build_navgrid
 from svp.errors import SvpError
-from svp.navgrid import NavGrid, build_navgrid
+from svp.navgrid import NavGrid
 from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -61,8 +62,8 @@ class FloorMap:
     """The map of one scenario (``plan``) and the navigation grid its paths are drawn on.
 
     Walls are the mesh cut by a horizontal plane at :data:`CUT_HEIGHT_M` above the floor (crisp
-    lines, railings and counters included); the navigation grid (built from the mesh, under a
-    second for the built-in scenarios) gives the cells where the robot cannot stand, drawn as
+    lines, railings and counters included); the navigation grid (read from the planner's cache,
+    built from the mesh when missing) gives the cells where the robot cannot stand, drawn as
     runs of cells per row, and the paths of a plan (shortest paths on free floor, simplified).
     """
 
@@ -70,7 +71,7 @@ class FloorMap:
         self.scenario = scenario
         if navgrid is None:
             try:
-                navgrid = build_navgrid(scenario, resolution_m=scenario.spec.grid.resolution_m)
+                navgrid = load_or_build_navgrid(scenario)
             except (SvpError, ValueError) as exc:  # the map still has its walls
                 log.warning("no navigation grid for the operator's map: %s", exc)
         self.navgrid = navgrid

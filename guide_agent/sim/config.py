@@ -86,16 +86,11 @@ def visitor_model(scenario: Scenario, config: WorldConfig) -> tuple[float, float
 
 
 def load_navgrid(scenario: Scenario, *, resolution_m: float | None) -> NavGrid:
-    """The scenario's navigation grid, from the shared cache when there is one."""
-    resolution = resolution_m if resolution_m is not None else scenario.spec.grid.resolution_m
-    try:
-        from svp.cache import load_or_build_grids
-    except ImportError:  # the cache module has not landed: build the grid directly
-        from svp.navgrid import build_navgrid
+    """The scenario's navigation grid, from the shared cache (built there when missing; the
+    world never needs the planner's visibility grids)."""
+    from svp.cache import load_or_build_navgrid
 
-        return build_navgrid(scenario, resolution_m=resolution)
-    navgrid: NavGrid = load_or_build_grids(scenario, resolution_m=resolution).navgrid
-    return navgrid
+    return load_or_build_navgrid(scenario, resolution_m=resolution_m)
 
 
 def load_scenario_or_fail(name: str) -> Scenario:

@@ -6,12 +6,9 @@ a benchmark uses; and (slow) every destination of the committed terminal planned
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -22,6 +19,7 @@ from svp.models import PlannerParams, VisitorModel
 from svp.navgrid import NavGrid
 from svp.planner import Planner
 from svp.scenario import Scenario, load_scenario
+from tests.precompute import needs_terminal_grids, precomputed_planner
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLS = ROOT / "tools"
@@ -50,39 +48,9 @@ def terminal() -> Scenario:
     return load_scenario("terminal")
 
 
-F = TypeVar("F", bound=Callable[..., None])
-
-
-def needs_terminal_grids(test: F) -> F:
-    """Marks a test that needs the committed terminal's grids: they run on one xdist worker,
-    sent first (tests/conftest.py), which builds the grids once while the rest of the suite
-    runs."""
-    for mark in (pytest.mark.slow, pytest.mark.xdist_group("terminal"), pytest.mark.timeout(900)):
-        test = mark(test)
-    return test
-
-
-def _lowest_priority() -> None:
-    os.nice(19)
-
-
 @pytest.fixture(scope="module")
 def terminal_planner() -> Planner:
-    """A planner on the committed terminal with its grids (default resolution and heights) in
-    the ordinary cache. On a machine that has not built them, ``svp precompute terminal`` does,
-    at the lowest CPU priority: about 70 s of two cores that the rest of the suite, which mostly
-    waits on clocks, sockets and a browser, leaves idle; it keeps the cores it needs."""
-    run = subprocess.run(
-        [sys.executable, "-m", "svp.cli", "precompute", "terminal"],
-        preexec_fn=_lowest_priority,
-        capture_output=True,
-        text=True,
-        timeout=880,
-    )
-    assert run.returncode == 0, run.stderr[-2000:]
-    planner = Planner.from_scenario("terminal")
-    planner.grids()  # read from the cache just filled
-    return planner
+    return precomputed_planner("terminal")
 
 
 @pytest.fixture(scope="module")

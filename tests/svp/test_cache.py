@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from svp import visibility
-from svp.cache import Grids, default_cache_dir, load_or_build_grids
+from svp.cache import Grids, default_cache_dir, load_or_build_grids, load_or_build_navgrid
 from svp.scenario import Scenario, load_scenario
 from tests.svp.scenes import box, floor_box, make_scene, sign
 
@@ -279,3 +279,62 @@ def test_the_code_version_changes_with_the_code_not_with_its_prose() -> None:
     assert code_fingerprint(reworded) == code_fingerprint(source)
     assert code_fingerprint(relaid) == code_fingerprint(source)
     assert code_fingerprint(changed) != code_fingerprint(source)
+
+
+# --- the navigation grid alone (the simulated world, the kiosk's map) ---------------------------
+
+
+def test_the_navigation_grid_alone_never_builds_visibility(
+    tmp_path: Path, counting: CountingBackend, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A process that only walks (the world, the kiosk's map) builds the navigation grid once,
+    cell for cell the planner's, and never the minutes of visibility."""
+    from svp import cache as cache_module
+    from svp.navgrid import build_navgrid
+
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    nav = load_or_build_navgrid(scenario, cache_dir=cache)
+    assert counting.calls == []
+    expected = build_navgrid(scenario, resolution_m=0.8)
+    np.testing.assert_array_equal(nav.free, expected.free)
+    assert nav.origin_xy == expected.origin_xy and nav.floor_z == expected.floor_z
+    assert [p.name.split("-")[1] for p in cache.iterdir()] == ["nav"]
+    # the next process reads it: building again would fail
+    monkeypatch.setattr(cache_module, "build_navgrid", _must_not_build)
+    again = load_or_build_navgrid(load_scenario(small_scene(tmp_path)), cache_dir=cache)
+    np.testing.assert_array_equal(again.free, nav.free)
+    # another resolution is another grid
+    monkeypatch.undo()
+    finer = load_or_build_navgrid(scenario, resolution_m=0.4, cache_dir=cache)
+    assert finer.resolution_m == 0.4 and finer.shape != nav.shape
+
+
+def test_the_navigation_grid_comes_from_the_planners_file_when_there_is_one(
+    tmp_path: Path, counting: CountingBackend, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from svp import cache as cache_module
+
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    grids = build(scenario, cache)
+    monkeypatch.setattr(cache_module, "build_navgrid", _must_not_build)
+    nav = load_or_build_navgrid(scenario, cache_dir=cache)
+    np.testing.assert_array_equal(nav.free, grids.navgrid.free)
+    assert len(list(cache.iterdir())) == 1  # no second file
+
+
+def test_an_unreadable_navigation_grid_file_is_built_again(tmp_path: Path) -> None:
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    nav = load_or_build_navgrid(scenario, cache_dir=cache)
+    (path,) = cache.iterdir()
+    path.write_bytes(path.read_bytes()[:100])  # cut short
+    again = load_or_build_navgrid(scenario, cache_dir=cache)
+    np.testing.assert_array_equal(again.free, nav.free)
+    with np.load(path) as z:  # and the file is whole again
+        np.testing.assert_array_equal(z["nav_free"], nav.free)
+
+
+def _must_not_build(*args: object, **kwargs: object) -> None:
+    raise AssertionError("built again instead of read from the cache")

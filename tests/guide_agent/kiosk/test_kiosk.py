@@ -403,12 +403,35 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
     caplog.set_level(logging.INFO, logger="guide_agent.kiosk")
     public = "http://192.0.2.10:8080"
     r = rig(token=TOKEN, public_url=public)
-    page = new_page(browser, r.page_url())
+    page = browser.new_page(viewport={"width": 1180, "height": 820})
+    page.set_default_timeout(TASK_S * 1000)
+    frames: list[str] = []  # what the page's websocket carried, for a failure's report
+    page.on(
+        "websocket",
+        lambda ws: (
+            frames.append(f"open {ws.url.split('?')[0]}"),
+            ws.on("framereceived", lambda f: frames.append(f"in {str(f)[:140]}")),
+            ws.on("framesent", lambda f: frames.append(f"out {str(f)[:140]}")),
+            ws.on("close", lambda _: frames.append("closed")),
+        ),
+    )
+    page.on("console", lambda m: frames.append(f"console {m.type}: {m.text[:140]}"))
+    page.goto(r.page_url())
     page.get_by_role("textbox", name="Destination").fill("lockers")
     page.get_by_role("button", name="Ask").click()
     route_map = page.get_by_role("img", name="Route map")
+    map_state = (
+        "(() => { const i = document.getElementById('route-map');"
+        " const b = i.getBoundingClientRect();"
+        " return [i.getAttribute('src'), i.complete, i.naturalWidth, b.width, b.height,"
+        " document.getElementById('route').hidden]; })()"
+    )
+    states: list[str] = []  # the map image's state each time it changed, while waiting
     deadline = time.monotonic() + TASK_S
     while not route_map.is_visible() and time.monotonic() < deadline:
+        state = str(page.evaluate(map_state))
+        if not states or states[-1] != state:
+            states.append(state)
         for name in ("I see it", "Yes"):
             button = page.get_by_role("button", name=name, exact=True)
             if button.is_visible():
@@ -420,14 +443,10 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
             "\n".join(
                 [
                     f"no route map; the page says {page.get_by_role('log').inner_text()!r}",
-                    "the map image (src, complete, natural width, section hidden): "
-                    + str(
-                        page.evaluate(
-                            "(() => { const i = document.getElementById('route-map');"
-                            " return [i.getAttribute('src'), i.complete, i.naturalWidth,"
-                            " document.getElementById('route').hidden]; })()"
-                        )
-                    ),
+                    "the map image (src, complete, natural width, box, section hidden): "
+                    + str(page.evaluate(map_state)),
+                    *(f"while waiting: {x}" for x in states),
+                    *(f"websocket {x}" for x in frames),
                     *(
                         f"robot {u['act']}{' (with a route)' if u.get('route') else ''}: "
                         f"{u['text'][:100]}"
