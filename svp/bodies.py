@@ -48,6 +48,16 @@ class Cylinders:
             top_z=np.full(m, float(floor_z + eye_height_m + head_clearance_m)),
         )
 
+    @classmethod
+    def concatenate(cls, *parts: Cylinders) -> Cylinders:
+        """The rows of ``parts``, one after another."""
+        return cls(
+            axis_xy=np.concatenate([p.axis_xy for p in parts]).reshape(-1, 2),
+            radius_m=np.concatenate([p.radius_m for p in parts]),
+            bottom_z=np.concatenate([p.bottom_z for p in parts]),
+            top_z=np.concatenate([p.top_z for p in parts]),
+        )
+
     def take(self, index: np.ndarray) -> Cylinders:
         """The cylinders of some rows, in that order."""
         i = np.asarray(index, dtype=np.int64)

@@ -81,17 +81,8 @@ class Remeasurer:
         row i of ``blockers`` hiding what lies behind it."""
         eyes = np.asarray(eyes, dtype=float).reshape(-1, 3)
         landmarks = np.asarray(landmarks, dtype=np.int64)
-        out = np.zeros(len(eyes))
         with self._lock:
-            caster = self._raycaster()
-            for lm in np.unique(landmarks):
-                rows = np.flatnonzero(landmarks == lm)
-                out[rows] = caster.landmark_solid_angles(
-                    eyes[rows],
-                    int(lm),
-                    rays=rays,
-                    blockers=None if blockers is None else blockers.take(rows),
-                )
+            out = self._raycaster().solid_angles(eyes, landmarks, rays=rays, blockers=blockers)
         return out / VISIBILITY_UNIT_SR
 
     def spots_clear(
@@ -150,9 +141,13 @@ class Remeasurer:
             eye_height_m=visitor.eye_height_m,
             head_clearance_m=head_clearance_m,
         )
-        g = self.scores(eyes=guide_eyes, landmarks=landmarks, rays=rays, blockers=visitor_body)
-        v = self.scores(eyes=visitor_eyes, landmarks=landmarks, rays=rays, blockers=guide_body)
-        return g, v
+        both = self.scores(  # the guide's eyes, then the visitor's: one batch of rays
+            eyes=np.concatenate([guide_eyes, visitor_eyes]),
+            landmarks=np.concatenate([landmarks, landmarks]),
+            rays=rays,
+            blockers=Cylinders.concatenate(visitor_body, guide_body),
+        )
+        return both[:n], both[n:]
 
     def layer(
         self,

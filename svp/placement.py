@@ -25,6 +25,31 @@ from svp.search import Choice, Evaluation, Problem, SearchOutcome
 #: caster with both bodies): problem, guide xy (N, 2), visitor xy (N, 2), landmark indices (N,).
 Measure = Callable[[Problem, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
+
+class MeasureOnce:
+    """A :data:`Measure` that casts each (guide spot, visitor spot, landmark) once per plan:
+    the chosen placement's landmark, re-measured when it was a candidate, is not cast again
+    for the result's list of what both see."""
+
+    def __init__(self, measure: Measure) -> None:
+        self._measure = measure
+        self._known: dict[tuple[bytes, bytes, int], tuple[float, float]] = {}
+
+    def __call__(
+        self, p: Problem, guide_xy: np.ndarray, visitor_xy: np.ndarray, lm: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        g = np.asarray(guide_xy, dtype=float).reshape(-1, 2)
+        v = np.asarray(visitor_xy, dtype=float).reshape(-1, 2)
+        lm = np.asarray(lm, dtype=np.int64).reshape(-1)
+        keys = [(g[i].tobytes(), v[i].tobytes(), int(lm[i])) for i in range(len(lm))]
+        todo = [i for i, key in enumerate(keys) if key not in self._known]
+        if todo:
+            gs, vs = self._measure(p, g[todo], v[todo], lm[todo])
+            for j, i in enumerate(todo):
+                self._known[keys[i]] = (float(gs[j]), float(vs[j]))
+        both = np.array([self._known[key] for key in keys], dtype=float).reshape(-1, 2)
+        return both[:, 0], both[:, 1]
+
 log = logging.getLogger("svp.planner")
 
 

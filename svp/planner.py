@@ -27,6 +27,8 @@ from svp.models import (
     VisitorModel,
 )
 from svp.placement import (
+    Measure,
+    MeasureOnce,
     Placement,
     cells_in_play,
     check_thresholds,
@@ -506,12 +508,12 @@ class Planner:
             top_m=vm.eye_height_m + p.params.head_clearance_m,
         )
 
-    def _verifier(self, ev: Evaluation) -> Verifier:
+    def _verifier(self, ev: Evaluation, measure: Measure) -> Verifier:
         p = ev.problem
         thr_v = visitor_threshold(p.params, p.visitor_model)
 
         def verify(states: np.ndarray, entries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            gs, vs = self._measure(
+            gs, vs = measure(
                 p,
                 p.cell_xy(ev.guide_cell[states]),
                 ev.visitor_xy[states],
@@ -535,12 +537,16 @@ class Planner:
                 ),
                 search=outcome.search,
             )
+        measure = MeasureOnce(self._measure)
         if request.params.prefer_start:
-            kept = self._start_placement(request, p)
+            kept = self._start_placement(request, p, measure)
             if kept is not None:
-                return kept.result(measure=self._measure, request=request, ev=ev, outcome=outcome)
+                return kept.result(measure=measure, request=request, ev=ev, outcome=outcome)
         choice = choose(
-            ev, outcome, self._verifier(ev), max_candidates=request.params.max_verified_candidates
+            ev,
+            outcome,
+            self._verifier(ev, measure),
+            max_candidates=request.params.max_verified_candidates,
         )
         if choice.state is None or choice.entry is None:
             reason = ev.reason(remeasured=choice.remeasured)
@@ -549,7 +555,7 @@ class Planner:
                 best = choose(
                     ev,
                     full,
-                    self._verifier(ev),
+                    self._verifier(ev, measure),
                     max_candidates=request.params.max_verified_candidates,
                 )
                 if best.state is not None and best.entry is not None:
@@ -576,9 +582,11 @@ class Planner:
             d_visitor_m=float(p.d_visitor_m.ravel()[ev.visitor_cell[state]]),
             rejected=choice.rejected,
         )
-        return placement.result(measure=self._measure, request=request, ev=ev, outcome=outcome)
+        return placement.result(measure=measure, request=request, ev=ev, outcome=outcome)
 
-    def _start_placement(self, request: PlanRequest, p: Problem) -> Placement | None:
+    def _start_placement(
+        self, request: PlanRequest, p: Problem, measure: Measure
+    ) -> Placement | None:
         """The current positions, as they are, when they already are a valid placement: every
         constraint checked at the real positions, visibility re-measured with the bodies."""
         pr, gm, vm = p.params, p.guide_model, p.visitor_model
@@ -594,7 +602,7 @@ class Planner:
             return None
         E = len(p.entry_landmark)
         lm = p.entry_landmark
-        gs, vs = self._measure(p, np.tile(g, (E, 1)), np.tile(v, (E, 1)), lm)
+        gs, vs = measure(p, np.tile(g, (E, 1)), np.tile(v, (E, 1)), lm)
         w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
         geye = np.tile([g[0], g[1], p.floor_z + gm.eye_height_m], (E, 1))
         veye = np.tile([v[0], v[1], p.floor_z + vm.eye_height_m], (E, 1))

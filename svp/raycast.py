@@ -248,17 +248,39 @@ class SceneRaycaster:
         eyes = np.asarray(eyes_xyz, dtype=np.float64).reshape(-1, 3)
         if not 0 <= landmark < len(self.sphere_radii):
             raise IndexError(f"landmark index {landmark} out of range")
+        landmarks = np.full(len(eyes), landmark, dtype=np.int64)
+        return self.solid_angles(eyes, landmarks, rays=rays, blockers=blockers)
+
+    def solid_angles(
+        self,
+        eyes_xyz: np.ndarray,
+        landmarks: np.ndarray,
+        *,
+        rays: int = 1024,
+        blockers: Cylinders | None = None,
+    ) -> np.ndarray:
+        """float64 [M]: visible solid angle (sr) of ``landmarks[i]`` from ``eyes_xyz[i]``, as
+        :meth:`landmark_solid_angles` measures it, for any landmark on each row: a plan's few
+        re-measurements go to Embree in one call, not one per landmark."""
+        eyes = np.asarray(eyes_xyz, dtype=np.float64).reshape(-1, 3)
+        landmarks = np.asarray(landmarks, dtype=np.int64).reshape(-1)
+        if len(landmarks) != len(eyes):
+            raise ValueError("landmarks must have one row per eye")
+        if len(landmarks) and not (
+            0 <= landmarks.min() and landmarks.max() < len(self.sphere_radii)
+        ):
+            raise IndexError(f"landmark index out of range 0..{len(self.sphere_radii) - 1}")
         if rays < 1:
             raise ValueError("rays must be positive")
         if blockers is not None and len(blockers) != len(eyes):
             raise ValueError("blockers must have one row per eye")
-        holds = self._members[:, landmark]
         out = np.zeros(len(eyes))
         per_call = max(1, RAYS_PER_CALL // rays)
-        c, r = self.sphere_centers[landmark], self.sphere_radii[landmark]
         for s in range(0, len(eyes), per_call):
             e = eyes[s : s + per_call]
-            v = c[None, :] - e
+            lm = landmarks[s : s + per_call]
+            c, r = self.sphere_centers[lm], self.sphere_radii[lm]
+            v = c - e
             d = np.linalg.norm(v, axis=1)
             inside = d <= r
             axes = np.where(
@@ -276,7 +298,7 @@ class SceneRaycaster:
                 )
             origins = np.repeat(self._to_embree(e), rays, axis=0)
             group = self._groups(origins, dirs3.reshape(-1, 3), max_dist).reshape(len(e), rays)
-            out[s : s + per_call] = cone_sr * holds[group].mean(axis=1)
+            out[s : s + per_call] = cone_sr * self._members[group, lm[:, None]].mean(axis=1)
         return out
 
     def landmark_solid_angle(

@@ -279,16 +279,15 @@ def choose(
         ok, v_score = verify(ev.pair_state[batch], ev.pair_entry[batch])
         if ok.any():
             good = np.flatnonzero(ok)
-            recost = [
-                float(
-                    ev.terms(
-                        int(ev.pair_state[batch[i]]),
-                        int(ev.pair_entry[batch[i]]),
-                        visitor_score=float(v_score[i]),
-                    ).cost[0]
-                )
-                for i in good
-            ]
+            states = ev.pair_state[batch[good]]
+            recost = _cost_of(  # eq. (1) with the re-measured visitor scores, all at once
+                ev.problem,
+                ev.guide_cell[states],
+                ev.visitor_cell[states],
+                ev.pair_entry[batch[good]],
+                visitor_xy=ev.visitor_xy[states],
+                visitor_score=np.asarray(v_score, dtype=float)[good],
+            ).cost
             i = int(good[int(np.argmin(recost))])
             return Choice(
                 state=int(ev.pair_state[batch[i]]),
@@ -429,7 +428,7 @@ def evaluate(problem: Problem) -> Evaluation:
             s_idx=s_idx,
             e_idx=e_idx,
         )
-        s_idx, e_idx, costs = s_idx[side_ok], e_idx[side_ok], costs[side_ok]
+        s_idx, e_idx = s_idx[side_ok], e_idx[side_ok]  # costs: of those alone
         stage[s_idx] = STAGE_BODIES  # valid on the grid: the ray re-measurement decides
         np.minimum.at(cost_s, s_idx, costs)
         best = costs == cost_s[s_idx]  # ties: any of the cheapest entries will do
@@ -467,7 +466,8 @@ def _fast_costs(
     s_idx: np.ndarray,
     e_idx: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Side-by-side window and eq. (1) for many (state, entry) tuples at once.
+    """Side-by-side window for many (state, entry) tuples at once, and eq. (1) for those
+    inside it (the mask over the tuples, the costs of the tuples it keeps).
 
     Guide-landmark distances are computed once per (landmark, guide cell) and gathered; the
     triangle's angles come from its sides. Bodies are not tested here:
@@ -487,21 +487,35 @@ def _fast_costs(
 
     lm = p.entry_landmark[e_idx]
     gp = s_idx // K
-    k = off[s_idx]
     vflat = vcell[s_idx]
-    gi = lm * G + gp
-    vi = lm * N + vflat
-    v = visitor_xy[s_idx]
-    c = lc[lm]
-    vl_d = np.sqrt((c[:, 0] - v[:, 0]) ** 2 + (c[:, 1] - v[:, 1]) ** 2 + (c[:, 2] - v_z) ** 2)
-    a1, a2, a3 = angles_from_sides(gv_d[k], vl_d, gl_d[gi])
+    # gathered one coordinate at a time from contiguous columns (faster than rows of [n, 3])
+    vx, vy = np.ascontiguousarray(visitor_xy[:, 0]), np.ascontiguousarray(visitor_xy[:, 1])
+    cx, cy, cz = (np.ascontiguousarray(lc[:, i]) for i in range(3))
+    vl_d = np.sqrt((cx[lm] - vx[s_idx]) ** 2 + (cy[lm] - vy[s_idx]) ** 2 + (cz[lm] - v_z) ** 2)
+    gv, gl = gv_d[off[s_idx]], gl_d[lm * G + gp]
     if pr.side_by_side:
-        side_ok = np.abs(a2 - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
+        # the window first, on a2 alone: eq. (1) is then computed only where it holds
+        # (the same arithmetic as angles_from_sides, so the same costs)
+        cos2 = (gv * gv + vl_d * vl_d - gl * gl) / (2.0 * gv * vl_d)
+        a2_all = np.arccos(np.clip(cos2, -1.0, 1.0))
+        side_ok = np.abs(a2_all - pr.side_by_side_angle_rad) <= pr.side_by_side_tolerance_rad
+        keep = np.flatnonzero(side_ok)
+        lm, gp, vflat, vl_d, gv, gl = (
+            lm[keep],
+            gp[keep],
+            vflat[keep],
+            vl_d[keep],
+            gv[keep],
+            gl[keep],
+        )
+        e_idx = e_idx[keep]
     else:
         side_ok = np.ones(len(s_idx), dtype=bool)
+    a1, a2, a3 = angles_from_sides(gv, vl_d, gl)
 
     w = CostWeights.from_models(params=pr, guide=gm, visitor=vm)
     gflat = guide_cells[gp]
+    route_s, route_c = p.route_at(e_idx, vflat)
     base = eq1_base(
         w=w,
         d_guide_m=p.d_guide_m.ravel()[gflat],
@@ -510,9 +524,9 @@ def _fast_costs(
             p.entry_destination[e_idx], vflat
         ],
         d_return_m=p.d_base_m.ravel()[gflat],
-        route_duration_s=p.route_at(e_idx, vflat)[0],
-        route_complexity=p.route_at(e_idx, vflat)[1],
-        visitor_score=p.visitor_score.reshape(L, -1).ravel()[vi] * vm.acuity,
+        route_duration_s=route_s,
+        route_complexity=route_c,
+        visitor_score=p.visitor_score.reshape(L, -1).ravel()[lm * N + vflat] * vm.acuity,
     )
     return np.asarray(side_ok), base * (a1 * w.k_a1 + a2 * w.k_a2 + a3 * w.k_a3)
 
@@ -570,8 +584,14 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
         return SearchOutcome(
             name, None, None, float("inf"), 0, np.zeros(len(ev.guide_cell), dtype=bool)
         )
-    total = ny * nx * K
-    dense = ev.guide_cell * K + ev.offset
+    # States are ids (cell * K + direction) on the grid with a border of one cell added all
+    # round: a move from any cell lands inside it, so a wave needs no bounds checks (border
+    # states are never states: no cost, never expanded), and a neighbour's id is the state's
+    # id plus a fixed step per (direction, move).
+    nxp = nx + 2
+    total = (ny + 2) * nxp * K
+    gy, gx = np.divmod(ev.guide_cell, nx)
+    dense = ((gy + 1) * nxp + gx + 1) * K + ev.offset
     s_of = np.full(total, -1, dtype=np.int64)
     s_of[dense] = np.arange(len(dense))
     expandable = np.zeros(total, dtype=bool)
@@ -579,9 +599,11 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
     cost = np.full(total, np.inf)
     cost[dense] = ev.cost
 
-    seed = _seed(ev)
+    seed = int(dense[_seed(ev)])
     rules = _neighbour_rules(ev.ring)
     r_dy, r_dx, r_k = rules[:, :, 0], rules[:, :, 1], rules[:, :, 2]
+    step = (r_dy * nxp + r_dx) * K + (r_k - np.arange(K)[:, None])  # [K, moves]
+    no_move = r_k < 0  # padding of a direction with fewer moves (none when K > 1)
     closed = np.zeros(total, dtype=bool)
     seen = np.zeros(total, dtype=bool)
     stamp = np.zeros(total, dtype=np.int64)
@@ -592,13 +614,10 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
         grow = frontier[expandable[frontier]]
         if not grow.size:
             break
-        cell, k = np.divmod(grow, K)
-        iy, ix = np.divmod(cell, nx)
-        niy = iy[:, None] + r_dy[k]
-        nix = ix[:, None] + r_dx[k]
-        nk = r_k[k]
-        ok = (nk >= 0) & (niy >= 0) & (niy < ny) & (nix >= 0) & (nix < nx)
-        nid = ((niy * nx + nix) * K + nk)[ok]
+        k = grow % K
+        nid = (grow[:, None] + step[k]).ravel()
+        if no_move.any():
+            nid = nid[~no_move[k].ravel()]
         nid = nid[~closed[nid]]
         if not nid.size:
             break
@@ -624,10 +643,9 @@ def propagation(ev: Evaluation, *, restart_on_improvement: bool = False) -> Sear
 
 
 def _seed(ev: Evaluation) -> int:
-    """Dense id of the expandable state nearest X0 (guide start cell, visitor's start)."""
+    """The expandable state nearest X0 (guide start cell, visitor's start)."""
     p = ev.problem
     nx = p.shape[1]
-    K = ev.ring.size
     g0 = p.guide_start[0] * nx + p.guide_start[1]
     v0 = np.array(p.cell_xy(np.array([p.visitor_start[0] * nx + p.visitor_start[1]]))[0])
     g0_xy = p.cell_xy(np.array([g0]))[0]
@@ -636,9 +654,9 @@ def _seed(ev: Evaluation) -> int:
         at_start = np.flatnonzero(ev.guide_cell == g0)
         cand = at_start if len(at_start) else np.arange(len(ev.guide_cell))
     gxy = p.cell_xy(ev.guide_cell[cand])
-    dist = np.linalg.norm(gxy - g0_xy, axis=1) + np.linalg.norm(ev.visitor_xy[cand] - v0, axis=1)
-    s = int(cand[int(np.argmin(dist))])
-    return int(ev.guide_cell[s] * K + ev.offset[s])
+    g, v = gxy - g0_xy, ev.visitor_xy[cand] - v0  # norms as sums of two squares: the same
+    dist = np.sqrt(g[:, 0] ** 2 + g[:, 1] ** 2) + np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2)
+    return int(cand[int(np.argmin(dist))])
 
 
 def run_search(ev: Evaluation, search: SearchName) -> SearchOutcome:

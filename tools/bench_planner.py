@@ -44,6 +44,8 @@ log = logging.getLogger("bench_planner")
 
 #: Table I of the paper: mall, resolution 0.8 m. radius (m) -> (states, seconds).
 PAPER = {20.0: (12775, 3.39), 10.0: (8029, 2.33), 5.0: (1615, 0.47)}
+#: This project's targets, median per plan with every exact check: (radius, resolution) -> s.
+TARGET_S = {(20.0, 0.8): 0.010, (5.0, 0.8): 0.005, (20.0, 0.2): 0.150}
 
 
 def synthetic_scene(root: Path) -> Path:
@@ -304,14 +306,20 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(scenario.spec.grid.eye_heights_m)} eye heights: {precompute_s:.1f} s"
     )
     print(f"{'radius':>7} {'res':>5} {'search':>12} {'status':>11} {'states':>8} {'median':>10}"
-          f" {'rejected':>8}   {'paper states':>12} {'paper time':>10}")  # fmt: skip
+          f" {'target':>15} {'rejected':>8}   {'paper states':>12} {'paper time':>10}")  # fmt: skip
     for r in rows:
         ps = f"{r['paper_states']:,}" if r["paper_states"] else "-"
         pt = f"{r['paper_s']:.2f} s" if r["paper_s"] else "-"
+        target = TARGET_S.get((r["radius_m"], r["resolution_m"]))
+        verdict = (
+            "-"
+            if target is None
+            else f"{'meets' if r['median_s'] <= target else 'MISSES'} {target * 1000:g} ms"
+        )
         print(
             f"{r['radius_m']:>5.0f} m {r['resolution_m']:>4.1f} {r['search']:>12} "
             f"{r['status']:>11} {r['states']:>8,} {r['median_s'] * 1000:>7.1f} ms "
-            f"{r['rejected']:>8}   "
+            f"{verdict:>15} {r['rejected']:>8}   "
             f"{ps:>12} {pt:>10}"
         )
     for res, c in comparisons.items():

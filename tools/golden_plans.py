@@ -83,7 +83,8 @@ def request_of(planner: Planner, inputs: dict[str, Any]) -> PlanRequest:
 
 
 def answer(result: Any) -> dict[str, Any]:
-    """What must not change: status, reason, placements, landmark, cost."""
+    """What must not change: status, reason, placements, landmark, cost, the landmarks both
+    see, the states explored."""
     return {
         "status": result.status,
         "reason": result.reason,
@@ -91,6 +92,8 @@ def answer(result: Any) -> dict[str, Any]:
         "visitor": None if result.visitor is None else [result.visitor.x, result.visitor.y],
         "landmark": result.landmark,
         "cost": result.cost,
+        "visible": result.visible_landmarks,
+        "states": result.states_explored,
     }
 
 

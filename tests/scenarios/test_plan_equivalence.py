@@ -1,7 +1,8 @@
 """Plans kept through speed-ups: 510 seeded requests over the mall, the lab and the terminal
 (``tools/golden_plans.py``), each planned again and compared with the answer the planner gave
 when the file was written: the same status and reason, placements within a cell, the same
-landmark, the cost within 1e-6 relative."""
+landmark, the cost within 1e-6 relative, the same landmarks seen by both, the same number of
+states explored."""
 
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ def test_every_golden_request_gets_the_same_plan() -> None:
 
 
 def _difference(got: dict, want: dict, *, cell_m: float) -> str | None:
-    for field in ("status", "reason", "landmark"):
+    for field in ("status", "reason", "landmark", "visible", "states"):
         if got[field] != want[field]:
             return f"{field} {got[field]!r}, was {want[field]!r}"
     for who in ("guide", "visitor"):
@@ -68,7 +69,7 @@ def test_the_golden_requests_span_what_a_robot_asks() -> None:
     assert len({c["inputs"]["destination"] for c in CASES}) >= 40
 
 
-@pytest.mark.parametrize("field", ["status", "landmark", "guide", "cost"])
+@pytest.mark.parametrize("field", ["status", "landmark", "guide", "cost", "visible", "states"])
 def test_a_changed_answer_is_caught(field: str) -> None:
     """The comparison itself, on a case altered by hand."""
     want = next(c["answer"] for c in CASES if c["answer"]["status"] == "ok")
@@ -78,6 +79,8 @@ def test_a_changed_answer_is_caught(field: str) -> None:
         "landmark": "another",
         "guide": [want["guide"][0] + 0.81, want["guide"][1]],
         "cost": want["cost"] * (1 + 2e-6),
+        "visible": want["visible"][:-1],
+        "states": want["states"] + 1,
     }[field]
     assert _difference(got, want, cell_m=0.8) is not None
     assert _difference(dict(want), want, cell_m=0.8) is None

@@ -74,3 +74,48 @@ def test_an_off_grid_eye_height_is_measured_once_per_cell(
     more[5, 5] = True
     room.layer(needed=more, resolution_m=0.4, rays=256, **kw)  # type: ignore[arg-type]
     assert sum(cast) == 7  # only the cell it adds
+
+
+def test_a_batch_of_mixed_landmarks_measures_each_row_as_it_would_alone(tmp_path: Path) -> None:
+    """A plan's re-measurements go to the ray caster in one batch (several landmarks, a body
+    before each eye): each row must come out as that landmark measured alone from that eye,
+    with its own body, and a body straight in front of an eye hides the sign from it."""
+    from svp.bodies import Cylinders
+    from svp.raycast import SceneRaycaster
+
+    root = make_scene(
+        tmp_path,
+        boxes=[
+            floor_box(0.0, 0.0, 8.0, 6.0),
+            box("Wall", (4.0, 0.0, 0.0), (4.1, 3.0, 2.5)),
+            sign("East", center=(7.9, 1.5, 1.6), size=(0.05, 1.0, 0.6)),
+            sign("North", center=(2.0, 5.9, 1.6), size=(1.0, 0.05, 0.6)),
+        ],
+        landmarks={"east": ["East"], "north": ["North"]},
+    )
+    caster = SceneRaycaster(load_scenario(root))
+    east, north = caster.landmark_names.index("east"), caster.landmark_names.index("north")
+    eyes = np.array([[6.0, 1.5, 1.6], [2.0, 1.5, 1.6], [2.0, 4.0, 1.6], [6.0, 1.5, 1.6]])
+    landmarks = np.array([east, east, north, east])
+    bodies = Cylinders(
+        axis_xy=np.array([[9.0, 5.0], [1.0, 0.5], [3.0, 4.0], [6.5, 1.5]]),  # the last: in front
+        radius_m=np.full(4, 0.3),
+        bottom_z=np.zeros(4),
+        top_z=np.full(4, 1.9),
+    )
+    batch = caster.solid_angles(eyes, landmarks, rays=512, blockers=bodies)
+    alone = [
+        caster.landmark_solid_angles(
+            eyes[[i]], int(landmarks[i]), rays=512, blockers=bodies.take(np.array([i]))
+        )[0]
+        for i in range(4)
+    ]
+    np.testing.assert_array_equal(batch, alone)
+    # geometry: the east sign seen from 1.9 m face on is about its area over d squared; the
+    # wall hides it from the west; the body 0.5 m in front hides it whole
+    assert batch[0] == pytest.approx(0.6 * 1.0 / 1.9**2, rel=0.1)
+    assert batch[1] == 0.0 and batch[2] > 0.1 and batch[3] == 0.0
+    with pytest.raises(ValueError, match="one row per eye"):
+        caster.solid_angles(eyes, landmarks[:3])
+    with pytest.raises(IndexError):
+        caster.solid_angles(eyes, np.array([0, 1, 2, 7]))

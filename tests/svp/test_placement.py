@@ -142,3 +142,28 @@ def test_every_landmark_that_could_pass_is_re_measured_for_the_visible_list() ->
     result = placement.result(measure=measure, request=request, ev=ev, outcome=best)
     assert sorted(measured) == [0, 1]
     assert result.visible_landmarks == ["lm0", "lm1"]
+
+
+def test_each_spot_and_landmark_is_measured_once_per_plan() -> None:
+    """The chosen candidate's landmark, already re-measured, is not cast again for the result:
+    a second call measures only the rows it has not seen, and answers every row as the
+    measurement did."""
+    from svp.placement import MeasureOnce
+
+    asked: list[list[tuple[float, float, int]]] = []
+
+    def measure(
+        p: object, g: np.ndarray, v: np.ndarray, lm: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        asked.append([(float(a[0]), float(b[0]), int(k)) for a, b, k in zip(g, v, lm, strict=True)])
+        return g[:, 0] * 10 + lm, v[:, 1] * 10 + lm  # any function of the row will do
+
+    once = MeasureOnce(measure)
+    g = np.array([[1.0, 2.0], [3.0, 4.0]])
+    v = np.array([[1.5, 2.5], [3.5, 4.5]])
+    gs, vs = once(None, g, v, np.array([0, 1]))  # type: ignore[arg-type]
+    assert gs.tolist() == [10.0, 31.0] and vs.tolist() == [25.0, 46.0]
+    # the result: the first placement again, with landmarks 0 (known), 2 and 3
+    gs, vs = once(None, np.tile(g[0], (3, 1)), np.tile(v[0], (3, 1)), np.array([0, 2, 3]))  # type: ignore[arg-type]
+    assert gs.tolist() == [10.0, 12.0, 13.0] and vs.tolist() == [25.0, 27.0, 28.0]
+    assert asked == [[(1.0, 1.5, 0), (3.0, 3.5, 1)], [(1.0, 1.5, 2), (1.0, 1.5, 3)]]

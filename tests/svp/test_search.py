@@ -427,8 +427,7 @@ def test_a_robot_that_cannot_move_turns_the_visitor_round_it() -> None:
     # the search starts from another direction than the best: it has to turn round the guide
     from svp.search import _seed
 
-    K = ev.ring.size
-    assert _seed(ev) % K != int(ev.offset[best.state])
+    assert int(ev.offset[_seed(ev)]) != int(ev.offset[best.state])
 
 
 def test_the_visitor_visibility_hint_names_the_best_landmark_even_the_first() -> None:
@@ -561,3 +560,62 @@ def test_a_robot_that_cannot_move_turns_the_visitor_round_it_either_way(way: int
     best, plain = exhaustive(ev), propagation(ev)
     assert best.state is not None and int(ev.offset[best.state]) == k1
     assert plain.state == best.state
+
+
+def _textbook_reach(ev: Any, seed: int) -> set[int]:
+    """The states a breadth-first search from ``seed`` reaches, written plainly: from each
+    expandable state, both agents step to any of the 8 neighbouring cells that lie on the map,
+    or the visitor turns one direction round the guide."""
+    p = ev.problem
+    ny, nx = p.shape
+    K = ev.ring.size
+    cells = zip(ev.guide_cell, ev.offset, strict=True)
+    state_of = {(int(c), int(k)): s for s, (c, k) in enumerate(cells)}
+    seen = {seed}
+    todo = [seed]
+    while todo:
+        s = todo.pop()
+        if not ev.expandable[s]:
+            continue
+        iy, ix = divmod(int(ev.guide_cell[s]), nx)
+        k = int(ev.offset[s])
+        moves = [(iy + dy, ix + dx, k) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
+        moves += [(iy, ix, (k + 1) % K), (iy, ix, (k - 1) % K)]
+        for y, x, kk in moves:
+            if 0 <= y < ny and 0 <= x < nx:
+                t = state_of.get((y * nx + x, kk))
+                if t is not None and t not in seen:
+                    seen.add(t)
+                    todo.append(t)
+    return seen
+
+
+def test_the_propagation_reaches_what_a_plain_search_reaches_on_a_map_open_to_its_edges() -> None:
+    """A floor with no wall round it (a map cut out of a larger one): a step off one edge of the
+    grid is no step at all, never a step onto the other edge. A short time limit leaves only
+    the states near the start expandable, so a wrong step would show as states seen far away."""
+    ny, nx = 10, 12
+    free = np.ones((ny, nx), dtype=bool)
+    free[2:, 5] = False  # a wall from the bottom, open at the top rows
+    p = make_problem(
+        free=free,
+        guide_score=np.zeros((1, ny, nx)),  # no landmark is seen: every state is explored
+        landmark_center=np.array([[0.0, 0.0, 2.0]]),
+        guide_start=(5, nx - 1),  # on the right edge
+        visitor_start=(5, nx - 2),
+        destination=(9, 0),
+        guide_model=GuideModel(max_range_m=50.0),
+        params=PlannerParams(resolution_m=0.4, t_max_s=9.0),
+    )
+    ev = evaluate(p)
+    from svp.search import _seed
+
+    seed = _seed(ev)
+    expected = _textbook_reach(ev, seed)
+    got = propagation(ev)
+    assert got.explored is not None
+    explored = set(np.flatnonzero(got.explored).tolist())
+    assert explored == {s for s in expected if ev.visitor_valid[s]}
+    assert 0 < len(explored) < len(ev.guide_cell)  # the limit did prune
+    # nothing on the left edge was reached by stepping off the right one
+    assert not any(int(ev.guide_cell[s]) % nx == 0 for s in explored)
