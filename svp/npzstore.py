@@ -5,6 +5,7 @@ costs little more than reading the zip directory.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 import struct
@@ -21,22 +22,59 @@ import numpy as np
 #: Bytes of a zip local file header before its name and extra field.
 _LOCAL_HEADER = struct.Struct("<4s5H3L2H")
 _LOCAL_MAGIC = b"PK\x03\x04"
+#: The zip's end record (22 bytes, its last two the comment's length) and the seal this module
+#: writes as the zip comment: the SHA-256 of every byte before the end record.
+_END_MAGIC = b"PK\x05\x06"
+_END_SIZE = 22
+_SEAL_PREFIX = b"svp-sha256:"
+_SEAL_SIZE = len(_SEAL_PREFIX) + 64
+
+
+class DamagedFileError(ValueError):
+    """A file that is not, byte for byte, the one this module wrote (cut short, overwritten,
+    or from elsewhere): its seal is missing or does not match its content."""
+
+
+def seal(data: bytes) -> bytes:
+    """A zip file's bytes with the SHA-256 of its members and directory as its comment."""
+    if data[-_END_SIZE : -_END_SIZE + 4] != _END_MAGIC or data[-2:] != b"\0\0":
+        raise ValueError("not a zip file without a comment")
+    digest = hashlib.sha256(memoryview(data)[:-_END_SIZE]).hexdigest().encode()
+    return data[:-2] + struct.pack("<H", _SEAL_SIZE) + _SEAL_PREFIX + digest
+
+
+def check_seal(data: bytes, *, name: object = "file") -> None:
+    """Raise DamagedFileError unless ``data`` is a sealed zip whose content matches its seal."""
+    end = len(data) - _SEAL_SIZE - _END_SIZE
+    ok = (
+        end >= 0
+        and data[end : end + 4] == _END_MAGIC
+        and data[end + _END_SIZE - 2 : end + _END_SIZE] == struct.pack("<H", _SEAL_SIZE)
+        and data[end + _END_SIZE :].startswith(_SEAL_PREFIX)
+    )
+    if not ok:
+        raise DamagedFileError(f"{name} has no seal (cut short, or not written by svp)")
+    digest = hashlib.sha256(memoryview(data)[:end]).hexdigest().encode()
+    if data[end + _END_SIZE + len(_SEAL_PREFIX) :] != digest:
+        raise DamagedFileError(f"{name} does not match its seal (damaged or overwritten)")
 
 
 def write_npz_atomic(
     path: Path, arrays: Mapping[str, np.ndarray], *, compress: bool = True
 ) -> None:
     """An npz file (deflated, or stored so that its members can be memory-mapped) written
-    through a temporary file in the same folder and ``os.replace``."""
+    through a temporary file in the same folder and ``os.replace``, sealed with the SHA-256
+    of its content (:func:`seal`) so a reader can tell it whole."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     save = np.savez_compressed if compress else np.savez
     save(buf, **arrays)  # type: ignore[arg-type]
+    data = seal(buf.getvalue())
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(buf.getbuffer())
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -57,9 +95,19 @@ class LazyNpz(Mapping[str, np.ndarray]):
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self._file: BinaryIO = open(self.path, "rb")  # noqa: SIM115 - closed by close()
+        # unbuffered: a read after load goes to the file, never to a stale buffer of it
+        self._file: BinaryIO = open(self.path, "rb", buffering=0)  # noqa: SIM115 - closed by close()
         try:
-            self._zip = zipfile.ZipFile(self._file)
+            # the whole file is read and checked against its seal first: one cut short or
+            # overwritten is refused here (DamagedFileError), never half used later. Deflated
+            # members are then read from that checked copy; stored ones are mapped from the
+            # file held open (os.replace gives a rebuilt file a new inode, never this one).
+            data = self._file.read()
+            check_seal(data, name=self.path)
+            self._zip = zipfile.ZipFile(io.BytesIO(data))
+            if any(i.compress_type == zipfile.ZIP_STORED for i in self._zip.infolist()):
+                self._zip = zipfile.ZipFile(self._file)
+            del data
             self._infos = {
                 i.filename.removesuffix(".npy"): i
                 for i in self._zip.infolist()

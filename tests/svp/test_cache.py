@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 from svp import visibility
-from svp.cache import Grids, default_cache_dir, load_or_build_grids, load_or_build_navgrid
+from svp.cache import (
+    Grids,
+    default_cache_dir,
+    load_grids,
+    load_or_build_grids,
+    load_or_build_navgrid,
+)
 from svp.scenario import Scenario, load_scenario
 from tests.svp.scenes import box, floor_box, make_scene, sign
 
@@ -338,3 +344,48 @@ def test_an_unreadable_navigation_grid_file_is_built_again(tmp_path: Path) -> No
 
 def _must_not_build(*args: object, **kwargs: object) -> None:
     raise AssertionError("built again instead of read from the cache")
+
+
+# --- a cache file that is not the one written -----------------------------------------------
+
+
+def test_a_cache_file_damaged_inside_is_refused_at_load_and_rebuilt(
+    tmp_path: Path, counting: CountingBackend, caplog: pytest.LogCaptureFixture
+) -> None:
+    """One byte changed in the middle of a landmark's block: zip's own check would notice only
+    when that landmark is first read, mid-plan; the file's seal refuses it at load."""
+    import logging
+
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    first = build(scenario, cache)
+    (path,) = cache.iterdir()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x40
+    path.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="does not match its seal"):
+        load_grids(path)
+    with caplog.at_level(logging.WARNING, logger="svp.cache"):
+        again = build(scenario, cache)
+    assert len(counting.calls) == 2
+    assert "does not match its seal" in caplog.text and "rebuilding" in caplog.text
+    np.testing.assert_array_equal(again.visibility.solid_angle_sr, first.visibility.solid_angle_sr)
+    # a file cut short, or one from before the seal, is refused the same way
+    path.write_bytes(path.read_bytes()[:-40])
+    with pytest.raises(ValueError, match="no seal"):
+        load_grids(path)
+
+
+def test_a_cache_file_overwritten_in_place_after_load_is_never_half_used(tmp_path: Path) -> None:
+    """The grids of a loaded file are that file's, whole, even when something writes over it
+    in place (the same inode, not os.replace) before a landmark is first read."""
+    scenario = load_scenario(small_scene(tmp_path))
+    cache = tmp_path / "cache"
+    expected = build(scenario, cache).visibility.solid_angle_sr
+    (path,) = cache.iterdir()
+    grids = load_grids(path)
+    with open(path, "r+b") as f:  # every byte after the first 64 replaced
+        f.seek(64)
+        f.write(b"\0" * (path.stat().st_size - 64))
+    # the landmark is read only now, from the copy checked at load
+    np.testing.assert_array_equal(grids.visibility.solid_angle_sr, expected)
