@@ -71,7 +71,9 @@ def main() -> int:
     plan = [sys.executable, "-m", "svp.cli", "plan", "terminal", "--destination", "security"]
     plan += ["--guide", "150.0", "11.0", "--visitor", "151.0", "11.0"]  # at the base
     subprocess.run(plan, cwd=tree, capture_output=True, check=True)  # a warm cache first
-    record(py_spy, plan, out=args.out / f"flame-svp-plan-{args.label}.svg", cwd=tree, rate=args.rate)
+    record(
+        py_spy, plan, out=args.out / f"flame-svp-plan-{args.label}.svg", cwd=tree, rate=args.rate
+    )
     loop = [sys.executable, "-c", TABLE1_LOOP.format(plans=args.plans)]
     record(py_spy, loop, out=args.out / f"flame-table1-{args.label}.svg", cwd=tree, rate=args.rate)
     return 0

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -28,6 +29,7 @@ from guide_agent.recording.channels import (
     model_for,
     schema_name,
 )
+from guide_agent.recording.failures import watch_write_failures
 from guide_agent.recording.files import file_name
 from guide_agent.recording.scene import building_scene, pose_in_frame
 from guide_msgs.keys import Keys
@@ -64,6 +66,8 @@ MAX_REMEMBERED_IDS = 4096
 MAX_LISTED_FILES = 1000
 #: a sender's stamp beyond this (seconds since the epoch) is not believed: receive time instead
 MAX_STAMP_S = 4_000_000_000.0
+#: under this much room left in its folder, a failed file is put down to a full disk
+LOW_SPACE_B = 1 << 20
 #: wall seconds :meth:`Recorder.stop` waits for the writer to finish the queue
 STOP_TIMEOUT_S = 10.0
 #: wall seconds a rejection heard before its own request waits for it (:class:`Recorder`)
@@ -236,6 +240,7 @@ class Recorder:
         self._awaiting: OrderedDict[str, tuple[TaskResult, float]] = OrderedDict()
         self._warned_channels = False
         self._quiet = False  # an error outside any file was logged: the next ones are not
+        self._failures = watch_write_failures()
 
     # --- lifecycle --------------------------------------------------------------------------
 
@@ -445,7 +450,14 @@ class Recorder:
         self._had_file.add(request_id)  # tried once: a file that fails is not retried
         path = self._free_path(request_id, start_ns)
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_threads=0)
-        writer = foxglove.open_mcap(path, context=self._context, writer_options=options)
+        try:
+            writer = foxglove.open_mcap(path, context=self._context, writer_options=options)
+        except Exception as exc:  # a full disk: that task is not recorded, the next may be
+            self.errors += 1
+            self.dropped_files += 1
+            path.unlink(missing_ok=True)
+            log.warning("recorder: %s: %s; dropped %s", type(exc).__name__, self._why(exc), path)
+            return
         self._quiet = False
         self._file = _TaskFile(
             request_id=request_id,
@@ -456,8 +468,15 @@ class Recorder:
             dropped_before=self.dropped_samples,
         )
         self._scene_channel.log(self._scene, log_time=start_ns)
+        self._check_written()
         for item in first:
             self._write(item)
+
+    def _check_written(self) -> None:
+        """Raise the write error foxglove only logged (a full disk), so the file is dropped."""
+        cause = self._failures.take()
+        if cause is not None:
+            raise OSError(cause)
 
     def _free_path(self, request_id: str, at_ns: int) -> Path:
         for attempt in range(100):
@@ -470,7 +489,6 @@ class Recorder:
         task = self._file
         if task is None:
             return
-        self._file = None
         metadata = {
             "request_id": task.request_id,
             "robot": self.keys.robot,
@@ -486,6 +504,8 @@ class Recorder:
         task.writer.write_metadata("task", metadata)
         task.writer.write_metadata("scene", self.scene_facts.as_metadata())
         task.writer.close()
+        self._check_written()  # a file that failed is dropped (self._file still names it)
+        self._file = None
         self.files.append(task.path)
         log.info(
             "recorded task %s (%s, %d messages): %s",
@@ -506,9 +526,6 @@ class Recorder:
             self._quiet = True
             return
         self.dropped_files += 1
-        log.warning(
-            "recorder: %s: %s; dropped %s", type(exc).__name__, one_line(str(exc)), task.path
-        )
         try:
             task.writer.close()
         except Exception as close_exc:
@@ -517,6 +534,23 @@ class Recorder:
             task.path.unlink(missing_ok=True)
         except OSError as unlink_exc:
             log.debug("recorder: removing the dropped file: %s", unlink_exc)
+        log.warning("recorder: %s: %s; dropped %s", type(exc).__name__, self._why(exc), task.path)
+
+    def _why(self, exc: BaseException) -> str:
+        """The error in one line, with what lay under it: the write error foxglove logged,
+        else a full disk when the folder has almost no room left (foxglove's own error then
+        says only "I/O error from writing")."""
+        why = one_line(str(exc))
+        cause = self._failures.take()
+        if cause is None:
+            try:
+                st = os.statvfs(self.directory)
+            except OSError:
+                st = None
+            if st is not None and st.f_bavail * st.f_frsize < LOW_SPACE_B:
+                free_kb = st.f_bavail * st.f_frsize // 1024
+                cause = f"No space left on device: {free_kb} kB free in {self.directory}"
+        return why if cause is None or cause in why else f"{why} ({cause})"
 
     # --- messages ---------------------------------------------------------------------------
 
@@ -561,6 +595,7 @@ class Recorder:
                 task.visitor_id = message.visitor_id  # no request seen: the first visitor
             if message.visitor_id == task.visitor_id:
                 self._log_pose(self._visitor_pose, message, log_time_ns=t)
+        self._check_written()
 
     def _log_pose(
         self, channel: PoseInFrameChannel, state: NavState | HumanState, *, log_time_ns: int

@@ -9,7 +9,7 @@ import logging
 import sqlite3
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,6 +25,13 @@ FINISHED_KEPT = 100_000
 LEDGER_VERSION = 1
 #: Why a task that ended without a result (a bug in the tree) ends.
 NO_RESULT = "internal error: the task ended without a result"
+#: Why a request is refused while the ledger cannot be written (a full disk).
+CANNOT_RECORD = (
+    "the robot cannot keep track of requests just now (it cannot write its records): "
+    "please ask again in a moment"
+)
+#: Request ids refused that way, remembered so a repeat gets no second answer.
+REFUSED_KEPT = 10_000
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS requests (
@@ -102,6 +109,11 @@ class ResultLedger:
             raise LedgerError(f"cannot use the result ledger {path}: {exc}") from exc
         #: the latest results sent (bounded: the agent runs for days)
         self.results: deque[TaskResult] = deque(maxlen=results_kept)
+        #: results sent whose record the disk refused (request_id -> (result, when)), written
+        #: at the next write that succeeds
+        self._unrecorded: dict[str, tuple[str, float]] = {}
+        self._refused: OrderedDict[str, None] = OrderedDict()
+        self._failing = False  # a write failed and was logged: the next ones are not
         self._in_service: str | None = None
 
     def close(self) -> None:
@@ -115,22 +127,71 @@ class ResultLedger:
         (logged) when its request_id is known already, owed or answered: one request, one
         result; the caller drops it."""
         with self._lock:
-            try:
-                self._db.execute(
-                    "INSERT INTO requests (request_id, request, accepted_at) VALUES (?, ?, ?)",
-                    (request.request_id, request.model_dump_json(), time.time()),
-                )
-            except sqlite3.IntegrityError:
+            if request.request_id in self._refused or request.request_id in self._unrecorded:
                 known = True
             else:
-                known = False
+                try:
+                    self._flush_unrecorded()
+                    self._db.execute(
+                        "INSERT INTO requests (request_id, request, accepted_at) VALUES (?, ?, ?)",
+                        (request.request_id, request.model_dump_json(), time.time()),
+                    )
+                except sqlite3.IntegrityError:
+                    known = True
+                except sqlite3.OperationalError as exc:  # a full disk, a read-only file
+                    self._write_failed(exc)
+                    self._refuse(request)
+                    return False
+                else:
+                    known = False
+                    self._write_succeeded()
         if known:
             log.info("request %s seen again: one request, one result", request.request_id)
         return not known
 
+    def _refuse(self, request: GuidanceRequest) -> None:
+        """Answer a request the ledger cannot record ``rejected`` at once (caller holds _lock):
+        a request it took must never be lost, so it takes none it cannot keep."""
+        self._refused[request.request_id] = None
+        while len(self._refused) > REFUSED_KEPT:
+            self._refused.popitem(last=False)
+        result = TaskResult(request_id=request.request_id, outcome="rejected", reason=CANNOT_RECORD)
+        log.warning("refused %s: the ledger cannot be written", request.request_id)
+        self._apologize(result)
+        self._send(result)
+        self.results.append(result)
+
+    def _write_failed(self, exc: sqlite3.Error) -> None:
+        if not self._failing:
+            log.error(
+                "the result ledger %s cannot be written (%s): new requests are refused, "
+                "results still go out, until it can",
+                self.path,
+                exc,
+            )
+        self._failing = True
+
+    def _write_succeeded(self) -> None:
+        if self._failing:
+            log.warning("the result ledger %s can be written again", self.path)
+        self._failing = False
+
+    def _flush_unrecorded(self) -> None:
+        """Write the results sent while the disk refused them (caller holds _lock; raises
+        sqlite3.OperationalError while it still refuses)."""
+        while self._unrecorded:
+            request_id, (result, at) = next(iter(self._unrecorded.items()))
+            self._db.execute(
+                "UPDATE requests SET result = ?, finished_at = ? WHERE request_id = ?",
+                (result, at, request_id),
+            )
+            del self._unrecorded[request_id]
+
     def owes(self, request_id: str) -> bool:
         """Whether a request with this id is still owed its result."""
         with self._lock:
+            if request_id in self._unrecorded:
+                return False
             row = self._db.execute(
                 "SELECT 1 FROM requests WHERE request_id = ? AND finished_at IS NULL",
                 (request_id,),
@@ -141,9 +202,10 @@ class ResultLedger:
         """The requests still owed a result, oldest first."""
         with self._lock:
             rows = self._db.execute(
-                "SELECT request FROM requests WHERE finished_at IS NULL ORDER BY seq"
+                "SELECT request_id, request FROM requests WHERE finished_at IS NULL ORDER BY seq"
             ).fetchall()
-        return [GuidanceRequest.model_validate_json(r[0]) for r in rows]
+            unrecorded = set(self._unrecorded)
+        return [GuidanceRequest.model_validate_json(r[1]) for r in rows if r[0] not in unrecorded]
 
     # --- results -----------------------------------------------------------------------------
 
@@ -156,6 +218,8 @@ class ResultLedger:
             row = self._db.execute(
                 "SELECT finished_at FROM requests WHERE request_id = ?", (request_id,)
             ).fetchone()
+            if request_id in self._unrecorded:
+                row = (self._unrecorded[request_id][1],)
         if row is None or row[0] is not None:
             if row is not None:
                 log.error("second result for %s dropped", request_id)
@@ -166,11 +230,14 @@ class ResultLedger:
             self._apologize(result)
         self._send(result)
         with self._lock:
-            self._db.execute(
-                "UPDATE requests SET result = ?, finished_at = ? WHERE request_id = ?",
-                (result.model_dump_json(), time.time(), request_id),
-            )
-            self._prune()
+            self._unrecorded[request_id] = (result.model_dump_json(), time.time())
+            try:
+                self._flush_unrecorded()
+                self._prune()
+            except sqlite3.OperationalError as exc:  # sent, kept here until it can be written
+                self._write_failed(exc)
+            else:
+                self._write_succeeded()
         self.results.append(result)
         log.info(
             "result %s: %s%s",

@@ -9,6 +9,7 @@ scenario's mesh.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import subprocess
 import sys
@@ -35,6 +36,7 @@ from guide_msgs.keys import Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance
 from svp.models import PlannerParams
 from svp.planner import Planner
+from tests.guide_agent import disks
 from tests.guide_agent.conftest import TEST_RESOLUTION_M, TEST_TIME_SCALE, Hall, TaskSystem
 
 JSON_CHANNELS = {
@@ -127,7 +129,7 @@ def recorded(
     """A task system in the hall whose agent's session has a recorder on it."""
     made: list[Recorder] = []
 
-    def make(**agent: Any) -> Recorded:
+    def make(*, directory: Path | None = None, **agent: Any) -> Recorded:
         system = task_system(
             scenario=hall.scenario,
             navgrid=hall.navgrid,
@@ -139,8 +141,9 @@ def recorded(
                 **agent,
             ),
         )
-        directory = tmp_path / "recordings"
-        directory.mkdir()
+        if directory is None:
+            directory = tmp_path / "recordings"
+            directory.mkdir()
         recorder = Recorder(
             session=system.agent.session,
             keys=system.keys,
@@ -364,6 +367,40 @@ def test_a_recorder_error_drops_that_file_and_the_agent_serves_on(
     assert r.recorder.dropped_files == 1
     f = read_mcap(path)
     assert [m.decoded["request_id"] for m in f.on("task/result")] == [results[1].request_id]
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    """A folder on a tmpfs of SMALL_DISK_KIB."""
+    with disks.small_disk(tmp_path / "small-disk", kib=SMALL_DISK_KIB) as where:
+        yield where
+
+
+#: The small disk: room for about one recorded task and a half.
+SMALL_DISK_KIB = 96
+
+
+def test_a_full_disk_drops_that_task_s_recording_and_the_tasks_go_on(
+    recorded: Callable[..., Recorded], small_disk: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A real full disk (ENOSPC from a tmpfs too small for the recordings): every task still
+    succeeds, each file the disk could not hold is dropped with one line and leaves nothing
+    behind, and every file left is whole (foxglove's reader opens it, its result inside)."""
+    r = recorded(directory=small_disk)
+    with caplog.at_level(logging.WARNING, logger="guide_agent.recording"):
+        results = r.system.ask(["cafe", "exit", "cafe", "exit"], timeout_s=60.0)
+        assert [res.outcome for res in results] == ["succeeded"] * 4
+        r.recorder.stop()
+    dropped = [rec for rec in caplog.records if "dropped" in rec.getMessage()]
+    assert r.recorder.dropped_files >= 1 and len(dropped) == r.recorder.dropped_files
+    assert all("No space left on device" in rec.getMessage() for rec in dropped)
+    left = sorted(small_disk.iterdir())
+    assert left == sorted(r.recorder.files) and len(left) + r.recorder.dropped_files == 4
+    for path in left:
+        f = read_mcap(path)
+        [result] = [m.decoded for m in f.on("task/result")]
+        assert path.name.endswith(f"_{result['request_id']}.mcap")
+        assert result["outcome"] == "succeeded"
 
 
 def test_an_agent_stopped_mid_task_closes_the_file_with_the_failed_result(

@@ -338,3 +338,40 @@ def test_a_task_cut_short_ends_failed_with_an_apology_once(
         ("result", "failed", "the agent stopped"),
     ]
     assert ledger.in_service is None
+
+
+def test_a_full_disk_refuses_new_requests_and_loses_no_result_of_one_taken(
+    tmp_path: Path, outbox: Outbox, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The ledger on a real full disk (a small tmpfs, filled): a new request cannot be recorded,
+    so it is refused at once with that reason (and a repeat of it gets nothing more); a request
+    taken before still gets its result, sent though not recorded; once there is room again,
+    that result is written, so the next start owes nothing."""
+    from guide_agent.task.ledger import CANNOT_RECORD
+    from tests.guide_agent.disks import fill, small_disk
+
+    with small_disk(tmp_path / "disk", kib=256) as disk:
+        path = disk / "ledger.sqlite"
+        ledger = ResultLedger(send=outbox.send, apologize=outbox.apologize, path=path)
+        assert ledger.accept(_request("before"))
+        filler = fill(disk)
+        with caplog.at_level(logging.WARNING, logger="guide_agent.task.ledger"):
+            assert not ledger.accept(_request("while-full"))
+            assert not ledger.accept(_request("while-full"))  # its repeat: no second answer
+            assert ledger.finish(_result("before"))  # taken before: answered all the same
+        refused = [r for r in outbox.results() if r.request_id == "while-full"]
+        assert [(r.outcome, r.reason) for r in refused] == [("rejected", CANNOT_RECORD)]
+        assert ("sorry", refused[0]) in outbox.sent  # the visitor hears why
+        assert [r.outcome for r in outbox.results() if r.request_id == "before"] == ["succeeded"]
+        assert not ledger.owes("before") and ledger.pending() == []
+        cannot = [r for r in caplog.records if r.levelno == logging.ERROR]
+        assert len(cannot) == 1, "one line for the spell, not one per write"
+        # room again: the next request is taken, and the result sent meanwhile is recorded
+        filler.unlink()
+        assert ledger.accept(_request("after"))
+        ledger.close()
+        again = Outbox()
+        restarted = ResultLedger(send=again.send, apologize=again.apologize, path=path)
+        assert [r.request_id for r in restarted.pending()] == ["after"]
+        assert restarted.recover() == 1 and [r.request_id for r in again.results()] == ["after"]
+        restarted.close()
