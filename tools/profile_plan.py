@@ -66,7 +66,7 @@ def main() -> int:
     py_spy = shutil.which("py-spy") or str(Path(sys.executable).parent / "py-spy")
     if not Path(py_spy).is_file():
         raise SystemExit("py-spy is not installed: pip install -e '.[bench]'")
-    tree = args.tree.resolve()
+    tree, args.out = args.tree.resolve(), args.out.resolve()
     args.out.mkdir(parents=True, exist_ok=True)
     plan = [sys.executable, "-m", "svp.cli", "plan", "terminal", "--destination", "security"]
     plan += ["--guide", "150.0", "11.0", "--visitor", "151.0", "11.0"]  # at the base
