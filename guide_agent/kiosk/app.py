@@ -33,7 +33,16 @@ from guide_agent.kiosk.auth import TokenGate, route_key
 from guide_agent.kiosk.bridge import Bridge
 from guide_agent.kiosk.desk import RESET_AFTER_S, TASK_TIMEOUT_S, Desk
 from guide_agent.kiosk.floorplan import FloorMap
-from guide_agent.kiosk.models import KIOSK_IN, AnswerIn, AskIn, ErrorOut, RouteLinks, WsMessage
+from guide_agent.kiosk.limits import MESSAGES_DROPPED_MAX, BodyLimit, message_bucket
+from guide_agent.kiosk.models import (
+    KIOSK_IN,
+    AnswerIn,
+    AskIn,
+    ErrorOut,
+    Notice,
+    RouteLinks,
+    WsMessage,
+)
 from guide_agent.kiosk.routemap import RouteSheet, map_svg, phone_page
 from guide_agent.kiosk.suggest import Places
 from guide_agent.kiosk.watch import WORLD_HZ, Watch
@@ -45,6 +54,8 @@ log = logging.getLogger(__name__)
 STATIC = Path(__file__).resolve().parent / "static"
 #: Messages queued for one page before it counts as stuck and is closed.
 QUEUE_LIMIT = 512
+#: What a page that floods the kiosk with messages is told (once) before they are dropped.
+TOO_MANY_MESSAGES = "Too many messages from this page: some were ignored. Please slow down."
 
 W = TypeVar("W", bound=WsMessage)
 
@@ -71,6 +82,7 @@ class PageLink(Generic[W]):
         self.ws = ws
         self.queue: asyncio.Queue[W | None] = asyncio.Queue()
         self.closed = False
+        self._close_code, self._close_reason = 1000, ""
         self._writer = asyncio.create_task(self._write())
 
     def send(self, message: W) -> None:
@@ -82,9 +94,11 @@ class PageLink(Generic[W]):
             return
         self.queue.put_nowait(message)
 
-    def close(self) -> None:
+    def close(self, *, code: int = 1000, reason: str = "") -> None:
+        """Close the page once what is queued for it is written (with ``code``)."""
         if not self.closed:
             self.closed = True
+            self._close_code, self._close_reason = code, reason
             self.queue.put_nowait(None)
 
     async def _write(self) -> None:
@@ -94,7 +108,7 @@ class PageLink(Generic[W]):
         except Exception as exc:  # the page went away mid-write
             log.debug("page writer stopped: %s", exc)
         with contextlib.suppress(Exception):
-            await self.ws.close()
+            await self.ws.close(code=self._close_code, reason=self._close_reason)
 
     async def finish(self) -> None:
         self.close()
@@ -226,8 +240,18 @@ def create_app(*, session: zenoh.Session, settings: KioskSettings) -> Starlette:
         page: PageLink[WsMessage] = PageLink(ws)
         d = desk()
         d.join(page)
+        rate, dropped = message_bucket(), 0
         try:
             while (text := await _receive_text(ws, page)) is not None:
+                if not rate.take():  # a flood: no person types this fast
+                    dropped += 1
+                    if dropped == 1:
+                        page.send(Notice(message=TOO_MANY_MESSAGES))
+                    if dropped > MESSAGES_DROPPED_MAX:
+                        log.warning("a visitor page sent a flood of messages: closing it")
+                        page.close(code=1008, reason="too many messages")
+                        break
+                    continue
                 try:
                     msg = KIOSK_IN.validate_json(text)
                 except ValidationError as exc:
@@ -267,7 +291,7 @@ def create_app(*, session: zenoh.Session, settings: KioskSettings) -> Starlette:
             WebSocketRoute("/ws/operator", operator_ws),
             Mount("/static", StaticFiles(directory=STATIC), name="static"),
         ],
-        middleware=[Middleware(TokenGate, token=settings.token)],
+        middleware=[Middleware(BodyLimit), Middleware(TokenGate, token=settings.token)],
         lifespan=lifespan,
     )
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from guide_agent.kiosk.limits import ASK_TOO_FAST, TokenBucket, ask_bucket
 from guide_agent.kiosk.models import (
     AnswerIn,
     Asked,
@@ -138,6 +139,7 @@ class Desk:
         self.sheets = sheets if sheets is not None else RouteSheets()
         self.route_links = route_links
         self.pages: set[Page] = set()
+        self._asks: dict[Page, TokenBucket] = {}  # each page's Asks, as fast as a person
         self.task: Task | None = None
         #: results of requests whose page had been closed (request_id -> outcome), bounded
         self.orphan_results: dict[str, str] = {}
@@ -147,6 +149,7 @@ class Desk:
 
     def join(self, page: Page) -> None:
         self.pages.add(page)
+        self._asks[page] = ask_bucket(self.clock)
         page.send(
             Hello(
                 ready=self.ready(),
@@ -158,6 +161,7 @@ class Desk:
 
     def leave(self, page: Page) -> None:
         self.pages.discard(page)
+        self._asks.pop(page, None)
         if self.task is not None and self.task.owner is page:
             self.task.owner = None
             log.info(
@@ -174,6 +178,10 @@ class Desk:
             page.send(self.places.suggest(msg.text, seq=msg.seq))
 
     def ask(self, page: Page, msg: AskIn) -> None:
+        bucket = self._asks.setdefault(page, ask_bucket(self.clock))
+        if not bucket.take():  # Ask pressed in a loop: told so, nothing else is done
+            page.send(Notice(message=ASK_TOO_FAST))
+            return
         if self.task is not None:
             mine = self.task.owner is page
             page.send(

@@ -293,6 +293,31 @@ def test_words_matching_nothing_get_suggestions_and_no_request(
 
 
 @needs_browser
+def test_ask_pressed_in_a_loop_is_asked_to_wait_on_the_page(
+    rig: Callable[..., Rig], browser: Any, tmp_path: Path
+) -> None:
+    """A visitor (or a child) pressing Ask again and again: from the fourth press at once the
+    page says to wait, and the robot is asked nothing more."""
+    from playwright.sync_api import expect
+
+    from guide_agent.kiosk.limits import ASK_TOO_FAST
+
+    r = rig()
+    page = new_page(browser, r.page_url())
+    page.get_by_role("textbox", name="Destination").fill("zzz")
+    ask_button = page.get_by_role("button", name="Ask", exact=True)
+    for _ in range(4):
+        ask_button.click()
+    expect(page.get_by_role("alert")).to_have_text(ASK_TOO_FAST)
+    page.screenshot(animations="disabled", path=str(tmp_path / "kiosk-too-fast.png"))
+    page.get_by_role("textbox", name="Destination").fill("bookshop")
+    ask_button.click()  # still too soon
+    expect(page.get_by_role("alert")).to_have_text(ASK_TOO_FAST)
+    assert r.requests() == []
+    page.close()
+
+
+@needs_browser
 def test_a_second_page_is_told_the_robot_is_busy(
     rig: Callable[..., Rig], browser: Any, tmp_path: Path
 ) -> None:

@@ -336,3 +336,28 @@ def test_the_tree_feed_publishes_changes_at_most_5_hz_and_the_last_one_always() 
     assert feed.update("r1") and "Flip [✓]" in sent[-1].tree
     clock.now = 5.0
     assert not feed.update("r1") and len(sent) == 3
+
+
+def test_ask_pressed_in_a_loop_is_told_to_wait_and_asks_nothing(rig: Rig) -> None:
+    """Three Asks at once are a person correcting themselves; then one every 5 s. Past that a
+    page is told to wait and nothing reaches the robot; another page is not held up by it."""
+    from guide_agent.kiosk.limits import ASK_EVERY_S, ASK_TOO_FAST
+
+    page, other = FakePage(), FakePage()
+    rig.desk.join(page)
+    rig.desk.join(other)
+    for text in ("zzz", "qqq", "books"):  # two typos, then the shop
+        rig.desk.ask(page, ask(text))
+    assert [r.destination for r in rig.requests] == ["l2"]
+    rig.desk.heard_result(TaskResult(request_id=rig.requests[0].request_id, outcome="failed"))
+    rig.desk.ask(page, ask("bread"))  # a fourth at once
+    assert page.last() == Notice(message=ASK_TOO_FAST) and len(rig.requests) == 1
+    rig.desk.ask(other, ask("bread"))  # not this page's limit
+    assert isinstance(other.last(), Asked) and len(rig.requests) == 2
+    rig.desk.heard_result(TaskResult(request_id=rig.requests[1].request_id, outcome="failed"))
+    rig.clock.now += ASK_EVERY_S * 0.9
+    rig.desk.ask(page, ask("bread"))
+    assert page.last() == Notice(message=ASK_TOO_FAST) and len(rig.requests) == 2
+    rig.clock.now += ASK_EVERY_S * 0.2  # one Ask's worth of waiting
+    rig.desk.ask(page, ask("bread"))
+    assert isinstance(page.last(), Asked) and len(rig.requests) == 3

@@ -150,14 +150,12 @@ def test_malformed_messages_get_an_error_and_the_connection_stays(
         # kiosk's one request publisher, after anything the bad messages would have sent
         token = zenoh_net.session().liveliness().declare_token(keys.alive(AGENT))
         try:
-            deadline = time.monotonic() + 10.0
-            while True:  # "not ready" until the kiosk has seen the token; then "asked"
-                ws.send(json.dumps({"type": "ask", "text": "cafe"}))
-                reply = recv(ws)
-                if reply["type"] == "asked" or time.monotonic() > deadline:
-                    break
-                assert reply["type"] == "notice", reply
+            deadline = time.monotonic() + 10.0  # "not ready" until the kiosk sees the token
+            while not httpx.get(s.url + "/api/state").json()["ready"]:
+                assert time.monotonic() < deadline, "the kiosk never saw the agent"
                 time.sleep(0.05)
+            ws.send(json.dumps({"type": "ask", "text": "cafe"}))
+            reply = recv(ws)
             assert reply["type"] == "asked", reply
             assert recorder.wait_for(lambda _: bool(recorder.on("dialogue/request")))
             assert [r["destination"] for r in recorder.on("dialogue/request")] == ["cafe"]
@@ -272,3 +270,106 @@ def test_demo_with_kiosk_prints_the_urls_and_serves_until_interrupted(hall: Hall
             proc.kill()
             proc.wait()
     assert processes_with(f"--robot {robot}") == []
+
+
+# --- abuse: floods, big bodies, slow and churning clients -----------------------------------------
+
+
+def test_a_flood_of_messages_is_dropped_said_once_then_the_page_is_closed(
+    bare: Callable[..., KioskServer],
+) -> None:
+    """No person types 300 messages at once: past the burst they are dropped, the page told
+    once, and a page that goes on is closed (1008); the next page is served as usual."""
+    from guide_agent.kiosk.app import TOO_MANY_MESSAGES
+    from guide_agent.kiosk.limits import MESSAGE_BURST, MESSAGES_DROPPED_MAX
+
+    s = bare()
+    got: list[dict[str, Any]] = []
+    with connect(ws_url(s)) as ws:
+        recv(ws)  # hello
+        for i in range(MESSAGE_BURST + MESSAGES_DROPPED_MAX + 20):
+            try:
+                ws.send(json.dumps({"type": "suggest", "text": "caf", "seq": i}))
+            except ConnectionClosed:
+                break
+        with pytest.raises(ConnectionClosed) as closed:
+            while True:
+                got.append(recv(ws))
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    notices = [m for m in got if m["type"] == "notice"]
+    assert notices == [{"type": "notice", "message": TOO_MANY_MESSAGES}]
+    answered = [m for m in got if m["type"] == "suggestions"]
+    assert MESSAGE_BURST <= len(answered) < MESSAGE_BURST + 20  # the burst, and what refilled
+    with connect(ws_url(s)) as again:
+        recv(again)
+        again.send(json.dumps({"type": "suggest", "text": "caf", "seq": 1}))
+        assert recv(again)["type"] == "suggestions"
+
+
+def test_a_request_body_over_16_kib_gets_413_without_being_read(
+    bare: Callable[..., KioskServer],
+) -> None:
+    s = bare()
+    assert httpx.request("GET", s.url + "/api/state", content=b"x" * 100).status_code == 200
+    big = httpx.request("GET", s.url + "/api/state", content=b"x" * (16 * 1024 + 1))
+    assert big.status_code == 413 and "16384 bytes" in big.text
+    # a client that announces a gigabyte is answered before it sends any of it
+    with socket.create_connection(("127.0.0.1", s.port), timeout=5.0) as raw:
+        raw.sendall(b"POST /api/state HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000000\r\n\r\n")
+        assert raw.recv(64).startswith(b"HTTP/1.1 413")
+
+
+def test_slow_clients_do_not_hold_up_the_others(bare: Callable[..., KioskServer]) -> None:
+    """Twenty connections that send half a request and wait, and a page that never reads what
+    it is sent: meanwhile every other request is answered at once."""
+    import contextlib
+
+    s = bare()
+    stack = contextlib.ExitStack()
+    stalled = []
+    for _ in range(20):
+        raw = socket.create_connection(("127.0.0.1", s.port), timeout=5.0)
+        raw.sendall(b"GET /api/state HTTP/1.1\r\nHost: x\r\nX-Slow: ")  # never finished
+        stalled.append(raw)
+    try:
+        deaf = stack.enter_context(connect(ws_url(s)))  # asks and never reads the answers
+        for i in range(30):
+            deaf.send(json.dumps({"type": "suggest", "text": "c", "seq": i}))
+        for _ in range(10):
+            t0 = time.monotonic()
+            assert httpx.get(s.url + "/api/state", timeout=5.0).status_code == 200
+            assert time.monotonic() - t0 < 1.0
+        with connect(ws_url(s)) as ws:
+            recv(ws)
+            ws.send(json.dumps({"type": "suggest", "text": "caf", "seq": 1}))
+            assert recv(ws)["type"] == "suggestions"
+    finally:
+        stack.close()
+        for raw in stalled:
+            raw.close()
+
+
+def test_a_thousand_pages_opened_and_closed_leave_it_serving(
+    bare: Callable[..., KioskServer],
+) -> None:
+    """1,000 connects and disconnects, as fast as this client goes (well within a minute):
+    afterwards no page is left counted, no file descriptor held, and a page is served."""
+    import os
+
+    s = bare()
+    fds_before = len(os.listdir("/proc/self/fd"))
+    t0 = time.monotonic()
+    for _ in range(1000):
+        with connect(ws_url(s)) as ws:
+            assert recv(ws)["type"] == "hello"
+    took_s = time.monotonic() - t0
+    assert took_s < 60.0
+    deadline = time.monotonic() + 5.0
+    while httpx.get(s.url + "/api/state").json()["visitors"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert httpx.get(s.url + "/api/state").json()["visitors"] == 0
+    assert len(os.listdir("/proc/self/fd")) <= fds_before + 10
+    with connect(ws_url(s)) as ws:
+        recv(ws)
+        ws.send(json.dumps({"type": "suggest", "text": "caf", "seq": 1}))
+        assert recv(ws)["type"] == "suggestions"
