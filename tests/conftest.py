@@ -34,10 +34,11 @@ def peers(harness: Harness) -> Iterator[FakePeers]:
         p.stop()
 
 
-#: xdist groups sent to a worker before anything else: their long set-up (the terminal's grids,
+#: xdist groups sent to a worker before anything else: the chaos soak (two minutes of its own
+#: processes) and long set-ups (the terminal's grids,
 #: built at the lowest CPU priority; the clinic's) then overlaps the rest of the suite instead
 #: of following it.
-FIRST_GROUPS = ("terminal", "clinic")
+FIRST_GROUPS = ("chaos", "terminal", "clinic")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import zenoh  # noqa: E402
 
@@ -239,8 +240,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task-timeout-s", type=float, default=120.0, help="wall s per task")
     parser.add_argument("--startup-s", type=float, default=600.0, help="wait for the processes")
     parser.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period")
+    parser.add_argument(
+        "--chaos",
+        action="store_true",
+        help="kill and restart the agent, world, kiosk, router and dialogues at seeded random "
+        "instants, malformed payloads, the visitor behind a lossy link (tools/chaos.py)",
+    )
+    parser.add_argument("--seed", type=int, default=25, help="the chaos's random seed")
+    parser.add_argument(
+        "--chaos-every-s",
+        type=float,
+        nargs=2,
+        default=(8.0, 20.0),
+        metavar=("MIN", "MAX"),
+        help="seconds between two faults, drawn uniformly (default 8 20)",
+    )
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
+    if args.chaos:
+        args.faults = True
     if args.time_scale is None:
         args.time_scale = 2.0 if args.faults else 20.0
     logging.basicConfig(
@@ -261,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"soak: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
 
+    if args.chaos:
+        return run_chaos(args, scenario_name=args.scenario, destinations=destinations)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router_endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = Keys(f"soak{os.getpid()}")
@@ -412,6 +432,155 @@ def main(argv: list[str] | None = None) -> int:
     print(f"agent exit status {rc_agent}, sim exit status {rc_sim} (SIGTERM)")
     duplicates = sum(1 for c in visitor.received.values() if c > 1) if visitor else 0
     return 0 if timeouts == 0 and duplicates == 0 and rc_agent == 0 else 1
+
+
+def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: list[str]) -> int:
+    """The soak with chaos (tools/chaos.py): the figures a deployment must show, exit 1 unless
+    nothing was lost or duplicated."""
+    import random
+
+    from chaos import Chaos, Ledgerless, Managed, kiosk_argv
+    from lossy_proxy import LossyProxy
+
+    keys = Keys(f"chaos{os.getpid()}")
+    logs = Path(tempfile.mkdtemp(prefix="soak-chaos-"))
+    agent_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router_port = free_port()
+    router_endpoint = f"tcp/127.0.0.1:{router_port}"
+    scale = ["--time-scale", f"{args.time_scale:g}"]
+    robot = ["--robot", keys.robot]
+    router = Managed("router", ["router", "--listen", router_endpoint], logs / "router.log")
+    agent = Managed(
+        "agent",
+        ["run", scenario_name, *robot, "--listen", agent_endpoint, "--connect", router_endpoint]
+        + ["--ledger", str(logs / "ledger.sqlite"), *scale],
+        logs / "agent.log",
+    )
+    sim = Managed(
+        "sim",
+        ["sim", scenario_name, *robot, "--connect", agent_endpoint, *scale],
+        logs / "sim.log",
+    )
+    kiosk = Managed(
+        "kiosk",
+        kiosk_argv(scenario_name, robot=keys.robot, router_endpoint=router_endpoint),
+        logs / "kiosk.log",
+    )
+    picker = random.Random(args.seed + 1)
+
+    def dialogue_argv() -> list[str]:
+        where = picker.choice(destinations)
+        return ["dialogue", scenario_name, *robot, "--connect", router_endpoint] + [
+            "--destination",
+            where,
+            "--timeout-s",
+            "300",
+        ]
+
+    managed = (router, agent, sim, kiosk)
+    for m in managed:
+        m.start()
+    observer = open_session(
+        ZenohOptions(listen=("tcp/127.0.0.1:0",), connect=(router_endpoint, agent_endpoint))
+    )
+    oracle = Ledgerless(observer, keys)
+    proxy = LossyProxy(upstream_port=router_port, cut_every_s=(5.0, 15.0), seed=args.seed)
+    screen = open_session(ZenohOptions(listen=(), connect=(proxy.endpoint,), mode="client"))
+    visitor: Visitor | None = None
+    chaos: Chaos | None = None
+    outcomes: Counter[str] = Counter()
+    timeouts = 0
+    print(
+        f"soak --chaos: {scenario_name}, seed {args.seed}, time x{args.time_scale:g}, "
+        f"{args.minutes:g} min, a fault every {args.chaos_every_s[0]:g}-"
+        f"{args.chaos_every_s[1]:g} s; logs in {logs}",
+        flush=True,
+    )
+    try:
+        for component in (AGENT, SIM):
+            if not wait_for_token(observer, keys.alive(component), timeout_s=args.startup_s):
+                print(f"soak: error: the {component} never came up", file=sys.stderr)
+                print(tail(logs / f"{component}.log"), file=sys.stderr)
+                return 1
+        visitor = Visitor(session=screen, keys=keys)
+        time.sleep(0.5)
+        chaos = Chaos(
+            seed=args.seed,
+            every_s=(args.chaos_every_s[0], args.chaos_every_s[1]),
+            agent=agent,
+            sim=sim,
+            kiosk=kiosk,
+            router=router,
+            dialogue_argv=dialogue_argv,
+            logs=logs,
+            garbage=observer,
+            keys=keys,
+        )
+        t0 = time.monotonic()
+        end = t0 + args.minutes * 60.0
+        next_sample = t0
+        chaos.start()
+        i = 0
+        while time.monotonic() < end:
+            now = time.monotonic()
+            if now >= next_sample:
+                for m in (*managed, chaos.dialogues):
+                    m.sample(now - t0)
+                next_sample = now + args.sample_s
+            destination = destinations[i % len(destinations)]
+            i += 1
+            try:
+                _, _, result = visitor.task(destination, args.task_timeout_s)
+            except TimeoutError as exc:
+                timeouts += 1
+                log.warning("%s", exc)
+                continue
+            outcomes[result.outcome] += 1
+        chaos.stop()  # every process running again: what is owed can now be answered
+        drain_until = time.monotonic() + 120.0
+        while oracle.lost() and time.monotonic() < drain_until:
+            time.sleep(0.5)
+        time.sleep(2.0)  # a late duplicate would arrive now
+        elapsed_min = (time.monotonic() - t0) / 60.0
+    finally:
+        if chaos is not None and chaos.is_alive():
+            chaos.stop()
+        if visitor is not None:
+            visitor.close()
+        screen.close()
+        proxy.close()
+        codes = {m.name: m.stop() for m in managed}
+        oracle.close()
+        observer.close()
+
+    lost, duplicated = oracle.lost(), oracle.duplicated()
+    print(f"\nsoak --chaos over {elapsed_min:.1f} min, {proxy.cuts} link cuts")
+    print("faults: " + ", ".join(f"{k} {v}" for k, v in sorted(chaos.events.items())))
+    print(
+        f"requests asked {len(oracle.asked)} (the visitor {i}, dialogues "
+        f"{len(oracle.asked) - i if len(oracle.asked) >= i else 0}), results received "
+        f"{sum(oracle.results.values())}, lost {len(lost)}, duplicated {len(duplicated)}"
+    )
+    print("the visitor's outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
+    for rid in lost[:5]:
+        print(f"  lost: {rid}")
+    for rid in duplicated[:5]:
+        print(f"  duplicated: {rid}")
+    for m in managed:
+        lives = [life for life in m.samples if life]
+        if not lives:
+            continue
+        every = [x for life in lives for x in life]
+        longest = max(lives, key=len)
+        print(
+            f"{m.name}: {m.starts} start(s); RSS first {every[0][1]:.0f} MB, peak "
+            f"{max(x[1] for x in every):.0f} MB, last {every[-1][1]:.0f} MB; fds first "
+            f"{every[0][2]}, max {max(x[2] for x in every)}, last {every[-1][2]}; longest life "
+            f"{longest[-1][0] - longest[0][0]:.0f} s, RSS {longest[0][1]:.0f} -> "
+            f"{longest[-1][1]:.0f} MB, fds {longest[0][2]} -> {longest[-1][2]}"
+        )
+    print("exit statuses at the end (SIGTERM): " + ", ".join(f"{k} {v}" for k, v in codes.items()))
+    return 0 if not lost and not duplicated else 1
 
 
 if __name__ == "__main__":
