@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import signal
 import sqlite3
 import subprocess
@@ -93,11 +94,20 @@ def _argv(command: str, *, hub: Hub, hall: Hall, robot: str, tmp: Path) -> list[
         "kiosk": ["kiosk", str(hall.root), *peer, "--port", str(free_port())],
         "dialogue": ["dialogue", str(hall.root), *peer, "--destination", "cafe"],
         "router": ["router", "--listen", f"tcp/127.0.0.1:{free_port()}", "--connect", hub.endpoint],
+        "ros2": ["ros2", str(hall.root), *peer, "--ros-namespace", robot],
     }[command]
 
 
 #: the component whose token says the command is serving (None: it holds none)
-SERVING_TOKEN = {"run": "agent", "sim": "sim", "kiosk": "kiosk", "dialogue": "dialogue"}
+SERVING_TOKEN = {
+    "run": "agent",
+    "sim": "sim",
+    "kiosk": "kiosk",
+    "dialogue": "dialogue",
+    "ros2": "sim",  # the bridge stands in for the simulated world
+}
+#: Set inside the loopback-only network namespace the ros2 case runs in.
+INSIDE = "SVP_STOP_TEST_INSIDE"
 
 
 def _wait_for(predicate: object, timeout_s: float) -> bool:
@@ -207,10 +217,13 @@ def _result_owed(
     return problems
 
 
-@pytest.mark.parametrize("command", ["run", "sim", "kiosk", "dialogue", "router"])
+@pytest.mark.parametrize("command", ["run", "sim", "kiosk", "dialogue", "router", "ros2"])
 def test_a_command_stopped_at_any_instant_stops_cleanly(
     command: str, hub: Hub, hall: Hall, tmp_path: Path
 ) -> None:
+    if command == "ros2" and not os.environ.get(INSIDE):
+        _run_inside_a_loopback_namespace(f"{__file__}::{_this_test_id(command)}")
+        return
     rng = random.Random(f"{SEED}:{command}")
     problems: list[str] = []
     for i in range(INSTANTS):
@@ -228,3 +241,25 @@ def test_a_command_stopped_at_any_instant_stops_cleanly(
             )
         ]
     assert problems == []
+
+
+def _this_test_id(command: str) -> str:
+    return f"test_a_command_stopped_at_any_instant_stops_cleanly[{command}]"
+
+
+def _run_inside_a_loopback_namespace(node_id: str) -> None:
+    """The ros2 bridge's DDS must not leave the machine: this test case again, in a network
+    namespace that holds only loopback (guide_agent/ros2/isolation.py), hub and bridge both
+    inside it."""
+    import rclpy  # noqa: F401 - fails, never skips, without the [ros2] extra (CI installs it)
+
+    from guide_agent.ros2.isolation import loopback_argv, ros_env
+
+    env = ros_env()
+    env[INSIDE] = "1"
+    argv = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist"]
+    run = subprocess.run(
+        loopback_argv([*argv, node_id]), env=env, capture_output=True, text=True, timeout=900
+    )
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    assert re.search(r"\b1 passed", run.stdout), run.stdout[-2000:]
