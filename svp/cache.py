@@ -22,6 +22,8 @@ import numpy as np
 
 from svp.navgrid import NavGrid, build_navgrid
 from svp.npzstore import LazyNpz, write_npz_atomic
+from svp.routes.graph import RouteGraph, build_route_graph
+from svp.routes.store import route_graph_arrays, route_graph_from_arrays
 from svp.scenario import Scenario
 from svp.visibility import BACKENDS, VisibilityGrid
 
@@ -219,15 +221,21 @@ def _build_navgrid(scenario: Scenario, resolution_m: float) -> NavGrid:
     )
 
 
-def navgrid_key(scenario: Scenario, *, resolution_m: float) -> str:
-    """Hex digest naming the cache file of a navigation grid alone: the scenario's content,
-    the resolution, the agent's size and the code that builds it."""
+def _code_hash(modules: Sequence[str]) -> hashlib._Hash:
+    """A SHA-256 fed with what ``modules`` compute (:func:`code_fingerprint`)."""
     h = hashlib.sha256()
-    for name in ("svp.scenario", "svp.navgrid"):
+    for name in modules:
         spec = importlib.util.find_spec(name)
         if spec is None or spec.origin is None:
             raise RuntimeError(f"cannot find the source of {name}")
         h.update(code_fingerprint(Path(spec.origin).read_text()))
+    return h
+
+
+def navgrid_key(scenario: Scenario, *, resolution_m: float) -> str:
+    """Hex digest naming the cache file of a navigation grid alone: the scenario's content,
+    the resolution, the agent's size and the code that builds it."""
+    h = _code_hash(("svp.scenario", "svp.navgrid"))
     params = {
         "format": CACHE_FORMAT_VERSION,
         "content": scenario.content_hash,
@@ -277,6 +285,52 @@ def load_or_build_navgrid(
         log.warning("navigation grid of %s not cached (%s)", scenario.name, exc)
     log.info("navigation grid of %s built in %.1f s", scenario.name, time.perf_counter() - t0)
     return nav
+
+
+def route_graph_key(navgrid: NavGrid) -> str:
+    """Hex digest naming the route graph's cache file: the navigation grid it is built on
+    (cells, origin, resolution) and the code that builds and stores it."""
+    h = _code_hash(("svp.routes.graph", "svp.routes.store"))
+    h.update(
+        json.dumps(
+            [
+                CACHE_FORMAT_VERSION,
+                list(navgrid.origin_xy),
+                navgrid.resolution_m,
+                navgrid.floor_z,
+                list(navgrid.shape),
+            ]
+        ).encode()
+    )
+    h.update(np.packbits(navgrid.free).tobytes())
+    return h.hexdigest()
+
+
+def load_or_build_route_graph(
+    scenario: Scenario, navgrid: NavGrid, *, cache_dir: Path | None = None
+) -> RouteGraph:
+    """The route model of a navigation grid (``svp.routes.graph``), read from the cache when it
+    was built before, else built and cached: a process that serves visitors starts without
+    building it (85 ms on the terminal)."""
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = cache_path(scenario, "routes-" + route_graph_key(navgrid), directory)
+    if path.is_file():
+        try:
+            with LazyNpz(path) as z:
+                graph = route_graph_from_arrays(z)
+            if graph.skeleton.shape != navgrid.shape:
+                raise ValueError("the route graph's grid is not this one")
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            log.warning("cache file %s is unreadable (%s): rebuilding it", path, exc)
+        else:
+            log.info("route graph of %s loaded from %s", scenario.name, path)
+            return graph
+    graph = build_route_graph(navgrid)
+    try:
+        write_npz_atomic(path, route_graph_arrays(graph))
+    except OSError as exc:  # a read-only or full cache: the graph still serves this process
+        log.warning("route graph of %s not cached (%s)", scenario.name, exc)
+    return graph
 
 
 def load_grids(path: Path) -> Grids:

@@ -50,6 +50,7 @@ class MeasureOnce:
         both = np.array([self._known[key] for key in keys], dtype=float).reshape(-1, 2)
         return both[:, 0], both[:, 1]
 
+
 log = logging.getLogger("svp.planner")
 
 

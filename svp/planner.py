@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import ValidationError
 from scipy.ndimage import binary_dilation
 
-from svp.cache import MIN_SCORE, Grids, load_or_build_grids
+from svp.cache import MIN_SCORE, Grids, load_or_build_grids, load_or_build_route_graph
 from svp.constraints import elevation_rad, interaction_distance_ok, visitor_threshold
 from svp.cost import CostWeights, eq1_cost
 from svp.errors import RequestError, ScenarioError, condense
@@ -137,7 +137,14 @@ class Planner:
         with self._lock:
             service = self._directions.get(res)
             if service is None:
-                service = DirectionsService(self.scenario, grids.navgrid, grids.visibility)
+                service = DirectionsService(
+                    self.scenario,
+                    grids.navgrid,
+                    grids.visibility,
+                    route_graph=lambda nav: load_or_build_route_graph(
+                        self.scenario, nav, cache_dir=self.cache_dir
+                    ),
+                )
                 self._directions[res] = service
         return service
 

@@ -8,6 +8,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
@@ -49,9 +50,15 @@ class DirectionsService:
     """
 
     def __init__(
-        self, scenario: Scenario, navgrid: NavGrid, visibility: VisibilityGrid | None = None
+        self,
+        scenario: Scenario,
+        navgrid: NavGrid,
+        visibility: VisibilityGrid | None = None,
+        *,
+        route_graph: Callable[[NavGrid], RouteGraph] = build_route_graph,
     ) -> None:
         self.scenario = scenario
+        self._route_graph = route_graph  # built, or read from a cache (svp.cache)
         self.navgrid = navgrid
         self.visibility = visibility
         self.landmarks = {lm.name: lm.center for lm in scenario.landmarks}
@@ -69,7 +76,7 @@ class DirectionsService:
     def graph(self) -> RouteGraph:
         with self._lock:
             if self._graph is None:
-                self._graph = build_route_graph(self.navgrid)
+                self._graph = self._route_graph(self.navgrid)
             return self._graph
 
     def seen_from(self, landmark: str, points: np.ndarray) -> np.ndarray:

@@ -389,3 +389,53 @@ def test_a_cache_file_overwritten_in_place_after_load_is_never_half_used(tmp_pat
         f.write(b"\0" * (path.stat().st_size - 64))
     # the landmark is read only now, from the copy checked at load
     np.testing.assert_array_equal(grids.visibility.solid_angle_sr, expected)
+
+
+# --- the route model ---------------------------------------------------------------------------
+
+
+def test_the_route_graph_is_read_back_exactly_as_built_and_not_built_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The mall's route graph through the cache: the same places, every place's ways in the
+    same order (directions read them in that order), the same passages and grids; and the
+    directions given on it are word for word those of the graph as built."""
+    from svp import cache as cache_module
+    from svp.cache import load_or_build_route_graph
+    from svp.navgrid import build_navgrid
+    from svp.routes.graph import build_route_graph
+    from svp.routes.service import DirectionsService
+
+    mall = load_scenario("mall")
+    nav = build_navgrid(mall, resolution_m=0.8)
+    built = build_route_graph(nav)
+    first = load_or_build_route_graph(mall, nav, cache_dir=tmp_path)  # builds and caches it
+    monkeypatch.setattr(cache_module, "build_route_graph", _must_not_build)
+    again = load_or_build_route_graph(mall, nav, cache_dir=tmp_path)
+    for got in (first, again):
+        assert list(got.graph.nodes) == list(built.graph.nodes)
+        for n in built.graph.nodes:
+            assert list(got.graph.adj[n]) == list(built.graph.adj[n]), n
+        for u, v, data in built.graph.edges(data=True):
+            assert got.graph.edges[u, v]["length_m"] == data["length_m"]
+            np.testing.assert_array_equal(got.graph.edges[u, v]["polyline"], data["polyline"])
+        assert got.places == built.places
+        for name in ("skeleton", "nearest_skeleton", "clearance_m"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(built, name))
+    assert len(built.junctions) >= 3  # a graph with choices to keep in order
+    told = [
+        DirectionsService(mall, nav, route_graph=lambda _, g=g: g).directions(
+            destination=d.name, start_xy=(mall.base.x, mall.base.y), pointed=None
+        )
+        for g in (built, again)
+        for d in mall.spec.destinations
+    ]
+    half = len(told) // 2
+    assert [t.text for t in told[:half]] == [t.text for t in told[half:]]
+    # another grid is another graph
+    monkeypatch.undo()
+    finer = load_or_build_route_graph(
+        mall, build_navgrid(mall, resolution_m=0.4), cache_dir=tmp_path
+    )
+    assert finer.skeleton.shape != built.skeleton.shape
+    assert len([p for p in tmp_path.iterdir() if "-routes-" in p.name]) == 2
