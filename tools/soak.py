@@ -444,6 +444,8 @@ def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: lis
 
     keys = Keys(f"chaos{os.getpid()}")
     logs = Path(tempfile.mkdtemp(prefix="soak-chaos-"))
+    # the oracle hears the malformed bursts too: each is dropped with a line, not worth printing
+    logging.getLogger("guide_agent.net.transport").setLevel(logging.ERROR)
     agent_endpoint = f"tcp/127.0.0.1:{free_port()}"
     router_port = free_port()
     router_endpoint = f"tcp/127.0.0.1:{router_port}"
