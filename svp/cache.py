@@ -5,6 +5,8 @@ scenario, grid parameters and code, not once per process that plans.
 from __future__ import annotations
 
 import ast
+import contextlib
+import fcntl
 import hashlib
 import importlib
 import importlib.util
@@ -12,9 +14,10 @@ import json
 import logging
 import os
 import re
+import tempfile
 import time
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -382,14 +385,73 @@ def load_or_build_grids(
     directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     key = cache_key(scenario, resolution_m=res, eye_heights_m=heights, backend=backend)
     path = cache_path(scenario, key, directory)
-    if not rebuild and path.is_file():
-        try:
-            grids = load_grids(path)
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-            log.warning("cache file %s is unreadable (%s): rebuilding it", path, exc)
-        else:
-            log.info("grids of %s loaded from %s", scenario.name, path)
+    if not rebuild:
+        grids = _cached_grids(scenario, path)
+        if grids is not None:
             return grids
+    with _building(path):  # one process builds a file; the others wait, then read it
+        if not rebuild:
+            grids = _cached_grids(scenario, path, quiet=True)
+            if grids is not None:
+                return grids
+        return _build_grids(
+            scenario,
+            path,
+            res=res,
+            heights=heights,
+            build_vis=build_vis,
+            workers=workers,
+            progress=progress,
+            scheduler=scheduler,
+        )
+
+
+def _cached_grids(scenario: Scenario, path: Path, *, quiet: bool = False) -> Grids | None:
+    if not path.is_file():
+        return None
+    try:
+        grids = load_grids(path)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        if not quiet:
+            log.warning("cache file %s is unreadable (%s): rebuilding it", path, exc)
+        return None
+    log.info("grids of %s loaded from %s", scenario.name, path)
+    return grids
+
+
+@contextlib.contextmanager
+def _building(path: Path) -> Iterator[None]:
+    """Hold the lock of a cache file while it is built (an flock on a file named after its
+    path in the machine's temporary folder, released when the process ends however it ends),
+    so processes starting together on a new site build its grids once. Without a lockable
+    folder, builds go unlocked."""
+    name = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:32]
+    try:
+        folder = Path(tempfile.gettempdir()) / "svp-cache-locks"
+        folder.mkdir(exist_ok=True)
+        lock = open(folder / f"{name}.lock", "a+b")  # noqa: SIM115 - closed below
+    except OSError as exc:
+        log.debug("no lock for %s: %s", path, exc)
+        yield
+        return
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+    finally:
+        lock.close()  # releases the lock
+
+
+def _build_grids(
+    scenario: Scenario,
+    path: Path,
+    *,
+    res: float,
+    heights: list[float],
+    build_vis: object,
+    workers: int,
+    progress: bool,
+    scheduler: str | None,
+) -> Grids:
     t0 = time.perf_counter()
     nav = _build_navgrid(scenario, res)
     vis = build_vis(  # type: ignore[operator]

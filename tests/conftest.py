@@ -34,16 +34,17 @@ def peers(harness: Harness) -> Iterator[FakePeers]:
         p.stop()
 
 
-#: xdist groups sent to a worker before anything else: the chaos soak (two minutes of its own
-#: processes) and long set-ups (the terminal's grids,
-#: built at the lowest CPU priority; the clinic's) then overlaps the rest of the suite instead
-#: of following it.
-FIRST_GROUPS = ("chaos", "terminal", "clinic")
+#: xdist groups sent to a worker before anything else, longest first: the stop test (six
+#: commands in turn, about 3.5 minutes on one worker), the chaos soak (two minutes of its own
+#: processes) and long set-ups (the terminal's grids, built at the lowest CPU priority; the
+#: clinic's), so they overlap the rest of the suite instead of following it.
+FIRST_GROUPS = ("stop", "chaos", "terminal", "clinic")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    def first(item: pytest.Item) -> bool:
+    def rank(item: pytest.Item) -> int:
         mark = item.get_closest_marker("xdist_group")
-        return mark is not None and bool(mark.args) and mark.args[0] in FIRST_GROUPS
+        group = mark.args[0] if mark is not None and mark.args else None
+        return FIRST_GROUPS.index(group) if group in FIRST_GROUPS else len(FIRST_GROUPS)
 
-    items.sort(key=lambda item: not first(item))  # stable: otherwise collection order
+    items.sort(key=rank)  # stable: otherwise collection order

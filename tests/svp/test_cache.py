@@ -439,3 +439,35 @@ def test_the_route_graph_is_read_back_exactly_as_built_and_not_built_again(
     )
     assert finer.skeleton.shape != built.skeleton.shape
     assert len([p for p in tmp_path.iterdir() if "-routes-" in p.name]) == 2
+
+
+def test_processes_starting_together_on_a_new_site_build_its_grids_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two builders at once on an empty cache (threads here: each holds its own open lock
+    file, as two processes would): the second waits for the first's file and reads it."""
+    import threading
+    import time
+
+    scenario = load_scenario(small_scene(tmp_path))
+    calls: list[float] = []
+
+    def slow(scenario: Scenario, navgrid: Any, **kwargs: Any) -> Any:
+        calls.append(time.monotonic())
+        time.sleep(0.5)  # long enough for the other to arrive meanwhile
+        return visibility.build_visibility_grid(scenario, navgrid, **kwargs)
+
+    monkeypatch.setitem(visibility.BACKENDS, "ray", slow)
+    got: list[Grids] = []
+    builders = [
+        threading.Thread(target=lambda: got.append(build(scenario, tmp_path / "cache")))
+        for _ in range(2)
+    ]
+    for t in builders:
+        t.start()
+    for t in builders:
+        t.join(timeout=30)
+    assert len(got) == 2 and len(calls) == 1
+    np.testing.assert_array_equal(
+        got[0].visibility.solid_angle_sr, got[1].visibility.solid_angle_sr
+    )
