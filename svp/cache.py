@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import contextlib
 import fcntl
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -15,6 +16,7 @@ import logging
 import os
 import re
 import tempfile
+import threading
 import time
 import zipfile
 from collections.abc import Iterator, Sequence
@@ -87,9 +89,21 @@ def _backend(name: str) -> object:
         ) from None
 
 
+#: CPython 3.11's ``ast`` is not safe to use from two threads at once (it can raise
+#: "SystemError: AST constructor recursion depth mismatch"): fingerprints are taken one at a
+#: time, and kept, since a module's code does not change while the process runs.
+_FINGERPRINTS_LOCK = threading.Lock()
+
+
+@functools.lru_cache(maxsize=256)
 def code_fingerprint(source: str) -> bytes:
     """What a module computes, without what it says: its syntax tree with docstrings dropped
     (comments and layout are not in the tree), so editing prose keeps the grids."""
+    with _FINGERPRINTS_LOCK:
+        return _fingerprint(source)
+
+
+def _fingerprint(source: str) -> bytes:
     tree = ast.parse(source)
     for node in ast.walk(tree):
         body = getattr(node, "body", None)
