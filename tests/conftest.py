@@ -34,11 +34,12 @@ def peers(harness: Harness) -> Iterator[FakePeers]:
         p.stop()
 
 
-#: xdist groups sent to a worker before anything else, longest first: the stop test (six
-#: commands in turn, about 3.5 minutes on one worker), the chaos soak (two minutes of its own
+#: xdist groups sent to a worker before anything else: the chaos soak (two minutes of its own
 #: processes) and long set-ups (the terminal's grids, built at the lowest CPU priority; the
-#: clinic's), so they overlap the rest of the suite instead of following it.
-FIRST_GROUPS = ("stop", "chaos", "terminal", "clinic")
+#: clinic's), so they overlap the rest of the suite instead of following it. The stop test is
+#: not among them: started with them it made the browser tests' start a heavy time (the kiosk
+#: route test was rerun once, the one run it was tried).
+FIRST_GROUPS = ("chaos", "terminal", "clinic")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
