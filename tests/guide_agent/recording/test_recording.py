@@ -295,9 +295,10 @@ def test_replay_prints_the_timeline_in_order(
 def test_a_queued_request_opens_its_file_with_the_request_and_a_rejection_gets_a_small_file(
     recorded: Callable[..., Recorded],
 ) -> None:
-    # nobody answers: each task fails after its checks; the first lasts long enough (2 wall s
+    # nobody answers: each task fails after its checks; the first lasts long enough (3 wall s
     # at x20) for the second request to arrive while it is served, however loaded the machine
-    r = recorded(answer_timeout_s=40.0)
+    # (2 s was once too short, with the suite's heaviest tests running beside it)
+    r = recorded(answer_timeout_s=60.0)
     sender = r.system.net.session()
     pub = sender.declare_publisher(r.system.keys.dialogue_request)
     time.sleep(0.5)  # the route to the agent exists
@@ -314,7 +315,7 @@ def test_a_queued_request_opens_its_file_with_the_request_and_a_rejection_gets_a
         lambda _: any(st["request_id"] == "queued-0" for st in results.on("task/status"))
     )
     pub.put(second.to_bytes())  # while the first is served: it waits in the queue
-    assert results.wait_for(lambda _: len(results.on("task/result")) >= 3, timeout_s=30.0)
+    assert results.wait_for(lambda _: len(results.on("task/result")) >= 3, timeout_s=60.0)
     files = wait_for_files(r.recorder, 3)
     assert len(files) == 3 and sorted(r.directory.iterdir()) == sorted(files)
     small, file1, file2 = (read_mcap(p) for p in files)
