@@ -19,9 +19,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("chaos"), pytest.mark.ti
 
 
 def test_two_minutes_of_chaos_lose_and_duplicate_nothing() -> None:
+    """A fault every 12-24 s (about seven): the soak's restarts are bursts of CPU beside the
+    rest of the suite, whose timing-sensitive tests share the two cores."""
     run = subprocess.run(
         [sys.executable, str(ROOT / "tools" / "soak.py"), "--chaos", "--minutes", "2"]
-        + ["--scenario", "lab", "--seed", "25", "--chaos-every-s", "6", "14"],
+        + ["--scenario", "lab", "--seed", "25", "--chaos-every-s", "12", "24"],
         capture_output=True,
         text=True,
         timeout=540,
