@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import zenoh  # noqa: E402
+from chaos import rss_mb  # noqa: E402 - tools/chaos.py: the processes' memory, read once
 
 from guide_agent.dialogue.scripted import wait_for_token  # noqa: E402
 from guide_agent.net.delivery import reliable_publisher, reliable_subscriber  # noqa: E402
@@ -47,17 +48,6 @@ from svp.errors import SvpError  # noqa: E402
 from svp.scenario import load_scenario  # noqa: E402
 
 log = logging.getLogger("soak")
-
-
-def rss_mb(pid: int) -> float | None:
-    """Resident memory of a process (Linux ``/proc``), None once it is gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
 
 
 def percentiles(values_s: list[float]) -> str:
