@@ -33,7 +33,7 @@ from guide_agent.recording.recorder import (
 from guide_agent.sim.config import WorldConfig
 from guide_agent.task.config import AgentConfig
 from guide_msgs.keys import Keys
-from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance
+from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance, VisitorAnswer
 from svp.models import PlannerParams
 from svp.planner import Planner
 from tests.guide_agent import disks
@@ -295,12 +295,12 @@ def test_replay_prints_the_timeline_in_order(
 def test_a_queued_request_opens_its_file_with_the_request_and_a_rejection_gets_a_small_file(
     recorded: Callable[..., Recorded],
 ) -> None:
-    # nobody answers: each task fails after its checks; the first lasts long enough (3 wall s
-    # at x20) for the second request to arrive while it is served, however loaded the machine
-    # (2 s was once too short, with the suite's heaviest tests running beside it)
-    r = recorded(answer_timeout_s=60.0)
+    # the tasks wait for the visitor's answers (up to 10 wall minutes at x20); the test answers
+    # only once the second request is known to be waiting in the queue: no wall-clock race
+    r = recorded(answer_timeout_s=12_000.0)
     sender = r.system.net.session()
     pub = sender.declare_publisher(r.system.keys.dialogue_request)
+    answers = sender.declare_publisher(r.system.keys.dialogue_answer)
     time.sleep(0.5)  # the route to the agent exists
     moon = GuidanceRequest(request_id="moon/1 ?", visitor_id="visitor", destination="moon")
     pub.put(moon.to_bytes())
@@ -310,12 +310,39 @@ def test_a_queued_request_opens_its_file_with_the_request_and_a_rejection_gets_a
         GuidanceRequest(request_id=f"queued-{i}", visitor_id="visitor", destination="cafe")
         for i in range(2)
     )
+
+    def questions(request_id: str) -> list[str]:
+        return [
+            u["act"]
+            for u in results.on("dialogue/say")
+            if u["request_id"] == request_id and u["act"] in ("ask_to_follow", "check_seen")
+        ]
+
+    def answer_until_done(request_id: str) -> None:
+        """Answer each question as a visitor who follows and sees, until the task's result."""
+        answered = 0
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            if any(x["request_id"] == request_id for x in results.on("task/result")):
+                return
+            asked = questions(request_id)
+            for act in asked[answered:]:
+                reply = "yes" if act == "ask_to_follow" else "seen"
+                answers.put(VisitorAnswer(request_id=request_id, act=reply).to_bytes())
+            answered = len(asked)
+            time.sleep(0.02)
+        pytest.fail(f"no result for {request_id}")
+
     pub.put(first.to_bytes())
-    assert results.wait_for(
-        lambda _: any(st["request_id"] == "queued-0" for st in results.on("task/status"))
-    )
+    assert results.wait_for(lambda _: bool(questions("queued-0")), timeout_s=30.0)
     pub.put(second.to_bytes())  # while the first is served: it waits in the queue
-    assert results.wait_for(lambda _: len(results.on("task/result")) >= 3, timeout_s=60.0)
+    deadline = time.monotonic() + 10.0
+    while len(r.system.agent.intake) < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert len(r.system.agent.intake) == 1, "the second request never reached the queue"
+    answer_until_done("queued-0")
+    answer_until_done("queued-1")
+    assert results.wait_for(lambda _: len(results.on("task/result")) >= 3, timeout_s=30.0)
     files = wait_for_files(r.recorder, 3)
     assert len(files) == 3 and sorted(r.directory.iterdir()) == sorted(files)
     small, file1, file2 = (read_mcap(p) for p in files)
