@@ -66,9 +66,9 @@ class Tokens:
             return self.seen[key]
 
 
-def _argv(command: str, scenario: str, *, endpoint: str, robot: str, tmp: Path) -> tuple[
-    list[str], int | None
-]:
+def _argv(
+    command: str, scenario: str, *, endpoint: str, robot: str, tmp: Path
+) -> tuple[list[str], int | None]:
     base = [sys.executable, "-m", "guide_agent.cli", command, scenario, "--robot", robot]
     peer = ["--connect", endpoint]
     if command == "run":
@@ -149,8 +149,12 @@ def bench(
                     for i in range(runs + 1):  # the first warms the cache, untimed
                         n += 1
                         t = start_once(
-                            command, scenario, endpoint=endpoint, tokens=tokens,
-                            tmp=Path(tmp), n=n,
+                            command,
+                            scenario,
+                            endpoint=endpoint,
+                            tokens=tokens,
+                            tmp=Path(tmp),
+                            n=n,
                         )
                         if i > 0:
                             times.append(t)

@@ -85,6 +85,9 @@ class Managed:
     argv: list[str]
     log_path: Path
     proc: subprocess.Popen[bytes] | None = None
+    #: interpreter arguments before ``-m guide_agent`` (e.g. ``-m memray run --native -o F``);
+    #: ``{start}`` in one is the start's number
+    wrap: list[str] = field(default_factory=list)
     starts: int = 0
     kills: Counter[str] = field(default_factory=Counter)
     #: (seconds into the run, RSS MB, open fds) of each sample, per start
@@ -92,8 +95,9 @@ class Managed:
 
     def start(self) -> None:
         with self.log_path.open("ab") as out:
+            wrap = [w.format(start=self.starts + 1) for w in self.wrap]
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "guide_agent", *self.argv],
+                [sys.executable, *wrap, "-m", "guide_agent", *self.argv],
                 stdout=subprocess.DEVNULL,
                 stderr=out,
                 start_new_session=True,

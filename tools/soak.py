@@ -245,6 +245,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("MIN", "MAX"),
         help="seconds between two faults, drawn uniformly (default 8 20)",
     )
+    parser.add_argument(
+        "--memray",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="with --chaos: run the agent and the kiosk under memray (native stacks, the `bench` "
+        "extra), one capture per start in DIR (read with `memray stats` or `memray flamegraph`)",
+    )
     parser.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args(argv)
     if args.chaos:
@@ -458,6 +466,11 @@ def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: lis
         kiosk_argv(scenario_name, robot=keys.robot, router_endpoint=router_endpoint),
         logs / "kiosk.log",
     )
+    if args.memray is not None:
+        args.memray.mkdir(parents=True, exist_ok=True)
+        for m in (agent, kiosk):
+            out = str(args.memray / f"{m.name}-{{start}}.bin")
+            m.wrap = ["-m", "memray", "run", "--native", "-q", "-f", "-o", out]
     picker = random.Random(args.seed + 1)
 
     def dialogue_argv() -> list[str]:

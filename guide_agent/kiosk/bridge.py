@@ -140,6 +140,7 @@ class Bridge:
         def on_sample(sample: zenoh.Sample) -> None:
             try:
                 msg = decode(model, sample.payload.to_bytes(), key=str(sample.key_expr))
+                log.debug("heard %s on %s", model.__name__, key)
                 if msg is not None:
                     for handler in handlers:
                         self._call(handler, msg)

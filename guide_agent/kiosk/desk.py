@@ -141,6 +141,8 @@ class Desk:
         self.pages: set[Page] = set()
         self._asks: dict[Page, TokenBucket] = {}  # each page's Asks, as fast as a person
         self.task: Task | None = None
+        #: the task that ended last and when, whose late words still reach its page (below)
+        self._ended: tuple[Task, float] | None = None
         #: results of requests whose page had been closed (request_id -> outcome), bounded
         self.orphan_results: dict[str, str] = {}
         self._asked = 0
@@ -214,6 +216,7 @@ class Desk:
             destination=destination,
         )
         self.task = Task(request=request, title=title, owner=page, asked_at_s=self.clock())
+        self._ended = None
         log.info("visitor asks the way to %s (%s)", destination, request.request_id)
         self.send_request(request)
         page.send(Asked(request_id=request.request_id, destination=destination, title=title))
@@ -237,13 +240,33 @@ class Desk:
         task = self.task
         return task if task is not None and task.request.request_id == request_id else None
 
+    def _ended_late(self, request_id: str) -> Task | None:
+        """The task that just ended, if ``request_id`` is its own and its page has not reset.
+
+        Zenoh keeps the order of one key's samples, not across keys: a result can overtake the
+        words said before it (a sample recovered from the publisher's cache after a miss comes
+        a heartbeat later), and the route must still reach the visitor who is reading it."""
+        if self._ended is None:
+            return None
+        task, at_s = self._ended
+        if task.request.request_id != request_id or self.clock() - at_s > self.reset_after_s:
+            return None
+        return task
+
     def heard_say(self, u: Utterance) -> None:
         task = self._mine(u.request_id)
+        late = task is None
         if task is None:
+            task = self._ended_late(u.request_id)
+        if task is None:
+            log.debug("robot's %s for %s: not the task in service", u.act, u.request_id)
             return
         expects: Question | None = (
             "follow" if u.act == "ask_to_follow" else "seen" if u.act == "check_seen" else None
         )
+        if late:  # its result came first: the words are shown, a question is not asked any more
+            log.info("robot's %s for %s came after its result", u.act, u.request_id)
+            expects = None
         task.question = expects  # a new utterance closes an unanswered question
         sheet = self.sheets.heard(u, title=default_wording().named(task.title))
         links = None
@@ -294,6 +317,7 @@ class Desk:
 
     def _finish(self, task: Task, r: TaskResult) -> None:
         self.task = None
+        self._ended = (task, self.clock())
         text = outcome_text(r, task.title)
         if task.owner is not None:
             log.info("result for %s: %s", r.request_id, r.outcome)

@@ -23,6 +23,7 @@
   let seq = 0; // of the last suggest sent: older answers are dropped
   let picked = null; // {name, title} of the suggestion picked, while the box still shows it
   let requestId = null; // the task of this page, while it runs
+  let endedId = null; // the task that just ended here: its late words are still shown
   let resetTimer = null;
   let speaking = false;
   const canSpeak = "speechSynthesis" in window && "SpeechSynthesisUtterance" in window;
@@ -92,6 +93,7 @@
     asked(m) {
       cancelReset();
       requestId = m.request_id;
+      endedId = null;
       log.textContent = "";
       hideRoute();
       addLine(`To ${m.title}, please.`, "you");
@@ -102,10 +104,12 @@
       input.value = m.title;
     },
     say(m) {
-      if (m.request_id !== requestId) return;
+      // words can come after their task's result (another key, recovered later): shown still
+      const late = m.request_id === endedId && m.request_id !== null;
+      if (m.request_id !== requestId && !late) return;
       addLine(m.text, "say");
       read(m.text);
-      showQuestion(m.expects);
+      if (!late) showQuestion(m.expects);
       if (m.route) showRoute(m.route);
     },
     phase(m) {
@@ -113,6 +117,7 @@
     },
     result(m) {
       if (m.request_id !== requestId) return;
+      endedId = requestId;
       requestId = null;
       showQuestion(null);
       phase.textContent = "";
@@ -279,6 +284,7 @@
   }
 
   function resetPage() {
+    endedId = null;
     log.innerHTML = placeholder;
     hideRoute();
     outcome.textContent = "";

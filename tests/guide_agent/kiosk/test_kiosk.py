@@ -410,7 +410,6 @@ def test_a_page_closed_mid_task_still_gets_its_one_result(
 # task, answers, gets the route with its links, yet its route map never shows as visible before
 # the page resets; never alone. Run again up to twice, each failure printing what the page and
 # the robot did, until that is understood: a real regression fails every run.
-@pytest.mark.flaky(reruns=2)
 def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
     rig: Callable[..., Rig], browser: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -425,22 +424,27 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
     from playwright.sync_api import expect
     from pyzbar.pyzbar import decode
 
-    caplog.set_level(logging.INFO, logger="guide_agent.kiosk")
+    caplog.set_level(logging.DEBUG, logger="guide_agent.kiosk")
     public = "http://192.0.2.10:8080"
     r = rig(token=TOKEN, public_url=public)
     page = browser.new_page(viewport={"width": 1180, "height": 820})
     page.set_default_timeout(TASK_S * 1000)
     frames: list[str] = []  # what the page's websocket carried, for a failure's report
+    t0 = time.time()
+
+    def at() -> str:
+        return f"{time.time() - t0:6.2f} s"
+
     page.on(
         "websocket",
         lambda ws: (
-            frames.append(f"open {ws.url.split('?')[0]}"),
-            ws.on("framereceived", lambda f: frames.append(f"in {str(f)[:140]}")),
-            ws.on("framesent", lambda f: frames.append(f"out {str(f)[:140]}")),
-            ws.on("close", lambda _: frames.append("closed")),
+            frames.append(f"{at()} open {ws.url.split('?')[0]}"),
+            ws.on("framereceived", lambda f: frames.append(f"{at()} in {str(f)[:140]}")),
+            ws.on("framesent", lambda f: frames.append(f"{at()} out {str(f)[:140]}")),
+            ws.on("close", lambda _: frames.append(f"{at()} closed")),
         ),
     )
-    page.on("console", lambda m: frames.append(f"console {m.type}: {m.text[:140]}"))
+    page.on("console", lambda m: frames.append(f"{at()} console {m.type}: {m.text[:140]}"))
     page.goto(r.page_url())
     page.get_by_role("textbox", name="Destination").fill("lockers")
     page.get_by_role("button", name="Ask").click()
@@ -483,7 +487,7 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
                     ),
                     *(f"result {x}" for x in r.system.recorder.on("task/result")),
                     *(
-                        f"log {rec.name}: {rec.getMessage()[:160]}"
+                        f"log {rec.created - t0:6.2f} s {rec.name}: {rec.getMessage()[:160]}"
                         for rec in caplog.records
                         if rec.name.startswith("guide_agent.kiosk")
                     ),
@@ -520,3 +524,70 @@ def test_the_route_told_is_shown_on_the_floor_plan_and_on_the_phone(
     [code] = decode(Image.open(io.BytesIO(png.content)))
     assert code.data.decode() == public + href
     page.close()
+
+
+@needs_browser
+def test_a_route_heard_after_its_result_is_still_shown_to_the_visitor(
+    shops: Shops, zenoh_net: ZenohNet, keys: Keys, browser: Any
+) -> None:
+    """Zenoh orders one key's samples, not two keys': a route said before the result can come
+    after it (recovered from the publisher's cache a heartbeat later). A stand-in agent sends
+    exactly that order; the visitor still reads the route and sees its map, under the outcome's
+    line, and no question is left on screen."""
+    from playwright.sync_api import expect
+
+    from guide_agent.net.delivery import reliable_publisher
+    from guide_msgs.keys import AGENT
+    from guide_msgs.messages import GuidanceRequest, TaskResult, Utterance
+    from svp.routes.models import Route, RouteStep
+
+    words = "Walk straight ahead. Then turn left at the sign."
+    agent = zenoh_net.session()
+    says = reliable_publisher(agent, keys.dialogue_say)
+    results = reliable_publisher(agent, keys.task_result)
+
+    def serve(sample: Any) -> None:
+        request = GuidanceRequest.model_validate_json(sample.payload.to_bytes())
+        rid = request.request_id
+        says.put(Utterance(request_id=rid, act="check_seen", text="Do you see it?").to_bytes())
+        time.sleep(0.3)
+        results.put(TaskResult(request_id=rid, outcome="succeeded").to_bytes())
+        time.sleep(0.5)
+        route = Route(
+            path=[(0.0, 0.0), (3.0, 0.0), (3.0, 2.0)],
+            steps=[
+                RouteStep(action="straight", at=(0.0, 0.0), distance_m=3.0),
+                RouteStep(action="left", at=(3.0, 0.0), landmark="sign", turn_deg=90.0),
+            ],
+        )
+        says.put(Utterance(request_id=rid, act="route", text=words, route=route).to_bytes())
+
+    handles = [
+        agent.declare_subscriber(keys.dialogue_request, serve),
+        agent.liveliness().declare_token(keys.alive(AGENT)),
+    ]
+    settings = KioskSettings(
+        keys=keys,
+        places=Places.from_scenario(shops.scenario),
+        floor=FloorMap(shops.scenario, navgrid=shops.navgrid),
+        reset_after_s=30.0,
+    )
+    server = KioskServer(create_app(session=zenoh_net.session(), settings=settings)).start()
+    try:
+        assert wait_until(lambda: bool(httpx.get(f"{server.url}/api/state").json()["ready"]))
+        page = new_page(browser, server.url)
+        page.get_by_role("textbox", name="Destination").fill("lockers")
+        page.get_by_role("button", name="Ask").click()
+        expect(page.get_by_role("status")).to_contain_text("the lockers")
+        expect(page.get_by_role("img", name="Route map")).to_be_visible()
+        log_lines = page.get_by_role("log").locator("p").all_inner_texts()
+        assert log_lines[-2:] == ["Do you see it?", words]
+        for name in ("I see it", "I don't see it"):
+            expect(page.get_by_role("button", name=name, exact=True)).to_be_hidden()
+        page.close()
+    finally:
+        server.stop()
+        for handle in handles:
+            handle.undeclare()
+        says.undeclare()
+        results.undeclare()

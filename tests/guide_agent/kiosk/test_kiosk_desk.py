@@ -237,6 +237,42 @@ def test_answers_fit_the_question_and_go_once(rig: Rig) -> None:
     assert len(rig.answers) == 1
 
 
+def test_words_that_come_after_their_result_still_reach_the_page_until_it_resets(
+    rig: Rig,
+) -> None:
+    """Zenoh orders one key's samples, not two keys': the route said before the result can be
+    heard after it (recovered from the publisher's cache a heartbeat later). The visitor still
+    gets those words, without a question, until the page resets or the next request."""
+    page = FakePage()
+    rig.desk.join(page)
+    rig.desk.ask(page, ask("books"))
+    rid = rig.requests[0].request_id
+    rig.desk.heard_result(TaskResult(request_id=rid, outcome="succeeded"))
+    assert isinstance(page.last(), Finished)
+    rig.desk.heard_say(say(rid, "route", "Turn left at the sign."))
+    assert page.last() == Said(
+        request_id=rid, act="route", text="Turn left at the sign.", expects=None
+    )
+    rig.desk.heard_say(say(rid, "check_seen"))  # a late question is shown, not asked
+    assert page.last().expects is None  # type: ignore[union-attr]
+    rig.desk.answer(page, AnswerIn(type="answer", act="seen"))
+    assert isinstance(page.last(), ErrorOut) and rig.answers == []
+    rig.desk.heard_say(say("someone-else", "route"))  # another request's words: not shown
+    assert isinstance(page.last(), ErrorOut)
+    rig.desk.ask(page, ask("cafe"))  # the next request: the last one's words stay out
+    assert isinstance(page.last(), Asked)
+    rig.desk.heard_say(say(rid, "farewell"))
+    assert isinstance(page.last(), Asked)
+    cafe = rig.requests[1].request_id
+    rig.desk.heard_result(TaskResult(request_id=cafe, outcome="succeeded"))
+    rig.clock.now += 4.9
+    rig.desk.heard_say(say(cafe, "route"))
+    assert isinstance(page.last(), Said)
+    rig.clock.now += 0.2  # past the reset (reset_after_s=5): the page shows a new visitor now
+    rig.desk.heard_say(say(cafe, "farewell"))
+    assert page.last().act == "route"  # type: ignore[union-attr]
+
+
 # --- every request waits for its result ---------------------------------------------------------
 
 
