@@ -59,15 +59,39 @@ MALFORMED: tuple[bytes, ...] = (
 )
 
 
-def rss_mb(pid: int) -> float | None:
-    """Resident memory of a process (Linux ``/proc``), None once it is gone."""
+def memory_mb(pid: int) -> dict[str, float] | None:
+    """A process's resident memory by kind (Linux ``/proc``: ``VmRSS``, ``RssAnon`` (heaps),
+    ``RssFile`` (code and mapped files), ``RssShmem`` (shared memory, e.g. Zenoh's)), in MB;
+    None once it is gone."""
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
     except OSError:
         return None
-    return None
+    kinds = {}
+    for line in lines:
+        name, _, rest = line.partition(":")
+        if name in ("VmRSS", "RssAnon", "RssFile", "RssShmem"):
+            kinds[name] = int(rest.split()[0]) / 1024.0
+    return kinds if "VmRSS" in kinds else None
+
+
+def rss_mb(pid: int) -> float | None:
+    """Resident memory of a process, None once it is gone."""
+    kinds = memory_mb(pid)
+    return None if kinds is None else kinds["VmRSS"]
+
+
+def slope_mb_per_h(samples: list[tuple[float, float]]) -> float:
+    """The least-squares trend of (seconds, MB) samples, in MB per hour (0 for fewer than 2)."""
+    if len(samples) < 2:
+        return 0.0
+    n = len(samples)
+    mt = sum(t for t, _ in samples) / n
+    mv = sum(v for _, v in samples) / n
+    var = sum((t - mt) ** 2 for t, _ in samples)
+    if var == 0:
+        return 0.0
+    return 3600.0 * sum((t - mt) * (v - mv) for t, v in samples) / var
 
 
 def open_fds(pid: int) -> int | None:
@@ -92,6 +116,8 @@ class Managed:
     kills: Counter[str] = field(default_factory=Counter)
     #: (seconds into the run, RSS MB, open fds) of each sample, per start
     samples: list[list[tuple[float, float, int]]] = field(default_factory=list)
+    #: the last sample's memory by kind (``memory_mb``)
+    kinds: dict[str, float] = field(default_factory=dict)
 
     def start(self) -> None:
         with self.log_path.open("ab") as out:
@@ -130,9 +156,10 @@ class Managed:
     def sample(self, at_s: float) -> None:
         if self.proc is None or self.proc.poll() is not None:
             return
-        rss, fds = rss_mb(self.proc.pid), open_fds(self.proc.pid)
-        if rss is not None and fds is not None:
-            self.samples[-1].append((at_s, rss, fds))
+        kinds, fds = memory_mb(self.proc.pid), open_fds(self.proc.pid)
+        if kinds is not None and fds is not None:
+            self.samples[-1].append((at_s, kinds["VmRSS"], fds))
+            self.kinds = kinds
 
 
 class Ledgerless:

@@ -437,7 +437,7 @@ def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: lis
     nothing was lost or duplicated."""
     import random
 
-    from chaos import Chaos, Ledgerless, Managed, kiosk_argv
+    from chaos import Chaos, Ledgerless, Managed, kiosk_argv, slope_mb_per_h
     from lossy_proxy import LossyProxy
 
     keys = Keys(f"chaos{os.getpid()}")
@@ -583,6 +583,16 @@ def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: lis
             f"{every[0][2]}, max {max(x[2] for x in every)}, last {every[-1][2]}; longest life "
             f"{longest[-1][0] - longest[0][0]:.0f} s, RSS {longest[0][1]:.0f} -> "
             f"{longest[-1][1]:.0f} MB, fds {longest[0][2]} -> {longest[-1][2]}"
+        )
+        # flat or not is read after warm-up: the trend of the longest life's second half
+        start, end = longest[0][0], longest[-1][0]
+        half = [(t, v) for t, v, _ in longest if t >= (start + end) / 2]
+        k = m.kinds
+        print(
+            f"  {m.name}, second half of its longest life ({len(half)} samples): RSS "
+            f"{half[0][1]:.1f} -> {half[-1][1]:.1f} MB, trend {slope_mb_per_h(half):+.1f} MB/h; "
+            f"at the last sample anon {k.get('RssAnon', 0):.0f}, file {k.get('RssFile', 0):.0f},"
+            f" shared {k.get('RssShmem', 0):.0f} MB"
         )
     print("exit statuses at the end (SIGTERM): " + ", ".join(f"{k} {v}" for k, v in codes.items()))
     return 0 if not lost and not duplicated else 1
