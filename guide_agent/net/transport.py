@@ -43,10 +43,17 @@ class ZenohOptions:
 
 
 def make_config(options: ZenohOptions) -> zenoh.Config:
-    """Peer mode, explicit endpoints, multicast scouting off, unless a config file says otherwise.
+    """Peer mode, explicit endpoints, multicast scouting and shared memory off, unless a config
+    file says otherwise.
 
     Explicit endpoints matter: default endpoints bind every interface and multicast scouting
-    does not find peers on loopback here (docs/sources.md).
+    does not find peers on loopback here (docs/sources.md). Shared memory is off because every
+    message here is small JSON and Zenoh's implicit shared memory for those over 3 KB cost more
+    than it saved (docs/RELIABILITY.md, "Shared memory"): under CPU load a sample in a buffer
+    the receiver had not mapped within the watchdog's 100 ms was dropped (the route the kiosk
+    then heard 0.4 s late, after the task's result), every peer's 16 MB pool stayed mapped in
+    the others after it died (the kiosk's memory grew by that at each agent restart), and a
+    process killed with SIGKILL left its pool in /dev/shm.
     """
     if options.config_file is not None:
         try:
@@ -58,6 +65,7 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
         conf.insert_json5("mode", json.dumps(options.mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/delay", "0")
+        conf.insert_json5("transport/shared_memory/enabled", "false")
     if options.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
     if options.connect:
