@@ -25,6 +25,7 @@ from guide_agent.task.feed import PhaseFeed, StatusLog, TreeFeed
 from guide_agent.task.intake import Intake
 from guide_agent.task.ledger import ResultLedger
 from guide_agent.task.plan_service import PlanService, served_resolutions_m
+from guide_agent.task.timings import TimingRing
 from guide_agent.task.tree import build_tree, render
 from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import TaskResult, Utterance
@@ -32,6 +33,8 @@ from svp.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
+#: Ticks whose period and duration are kept for benchmarks (over an hour at 20 Hz).
+TICKS_TIMED = 100_000
 #: Why the requests still owed a result end when the agent stops.
 STOPPED = "the agent stopped"
 
@@ -149,8 +152,8 @@ class GuideAgent:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         #: wall seconds between consecutive tick starts and tick durations (for benchmarks)
-        self.tick_periods_s: deque[float] = deque(maxlen=100_000)
-        self.tick_durations_s: deque[float] = deque(maxlen=100_000)
+        self.tick_periods_s = TimingRing(TICKS_TIMED)
+        self.tick_durations_s = TimingRing(TICKS_TIMED)
 
     @property
     def results(self) -> deque[TaskResult]:

@@ -50,6 +50,11 @@ class LedgerError(RuntimeError):
     """The ledger file cannot be opened or is not a ledger (the message names the file)."""
 
 
+#: Latest results kept in memory for in-process readers (tests, the demo): filled in minutes,
+#: so a long run's memory levels off soon (the ledger file keeps ``finished_kept``).
+RESULTS_KEPT = 100
+
+
 class ResultLedger:
     """The requests owed a TaskResult, in the order accepted, and the results sent.
 
@@ -78,7 +83,7 @@ class ResultLedger:
         send: Callable[[TaskResult], None],
         apologize: Callable[[TaskResult], None],
         path: Path | None = None,
-        results_kept: int = 1000,
+        results_kept: int = RESULTS_KEPT,
         finished_kept: int = FINISHED_KEPT,
     ) -> None:
         self._send = send
