@@ -47,13 +47,12 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
     file says otherwise.
 
     Explicit endpoints matter: default endpoints bind every interface and multicast scouting
-    does not find peers on loopback here (docs/sources.md). Shared memory is off because every
-    message here is small JSON and Zenoh's implicit shared memory for those over 3 KB cost more
-    than it saved (docs/RELIABILITY.md, "Shared memory"): under CPU load a sample in a buffer
-    the receiver had not mapped within the watchdog's 100 ms was dropped (the route the kiosk
-    then heard 0.4 s late, after the task's result), every peer's 16 MB pool stayed mapped in
-    the others after it died (the kiosk's memory grew by that at each agent restart), and a
-    process killed with SIGKILL left its pool in /dev/shm.
+    does not find peers on loopback here (docs/sources.md). Shared memory is off: every message
+    here is small JSON, and Zenoh's implicit shared memory for those over 3 kB cost more than it
+    saved (docs/RELIABILITY.md, "Shared memory off"). Under CPU load it drops a buffer the
+    receiver has not mapped within its watchdog's 100 ms (then recovered a heartbeat late);
+    each peer's 16 MB pool stays mapped in the others after that peer dies, so memory grew at
+    every restart; and a process killed with SIGKILL leaves its pool in /dev/shm.
     """
     if options.config_file is not None:
         try:
