@@ -567,6 +567,11 @@ def run_chaos(args: argparse.Namespace, *, scenario_name: str, destinations: lis
         f"{sum(oracle.results.values())}, lost {len(lost)}, duplicated {len(duplicated)}"
     )
     print("the visitor's outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
+    # the oracle hears the wire beside the router; the visitor, behind the lossy link, may not
+    print(
+        f"the visitor heard no result within {args.task_timeout_s:g} s for {timeouts} of its "
+        "requests (each such result was on the wire: see the oracle's count above)"
+    )
     for rid in lost[:5]:
         print(f"  lost: {rid}")
     for rid in duplicated[:5]:
