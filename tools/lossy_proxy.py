@@ -110,6 +110,18 @@ class LossyProxy:
             transport.abort()  # a reset, not a polite close: the link is just gone
         self._writers.clear()
 
+    def cut_now(self) -> None:
+        """Cut every connection through the proxy now (returns once they are cut)."""
+        done = threading.Event()
+
+        def cut() -> None:
+            self.cuts += 1
+            self._cut()
+            done.set()
+
+        self._loop.call_soon_threadsafe(cut)
+        assert done.wait(5.0), "the proxy's loop did not run the cut"
+
     def close(self) -> None:
         self._loop.call_soon_threadsafe(self._stopping.set)
         self._thread.join(timeout=5.0)

@@ -190,17 +190,34 @@ class GuideAgent:
             self.root.stop(Status.INVALID)  # pre-empts running behaviours: NavCancel etc.
         except Exception:
             log.exception("stopping the tree")
-        self.ledger.end_service(STOPPED)
-        assert self.bus.requests is not None
-        arrived = [r for r in self.bus.requests.drain() if self.ledger.accept(r)]
-        self.intake.reject_all(STOPPED)
-        for request in arrived:
-            self.ledger.reject(request, STOPPED)
+        answered = self._answer_what_is_owed()
         self.plan_service.close()
         self.peers.stop()
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
+        if answered and self.config.stop_linger_s > 0:
+            # the results just said live only in this process's publisher caches: a screen
+            # whose link is down right now recovers them when it is back, if we are still here
+            log.info(
+                "keeping the session %.1f s for the %d result(s) the stop said",
+                self.config.stop_linger_s,
+                answered,
+            )
+            time.sleep(self.config.stop_linger_s)
+            self._answer_what_is_owed()  # requests heard meanwhile: answered, without waiting
         self.bus.close()
         self.ledger.close()
+
+    def _answer_what_is_owed(self) -> int:
+        """End the task in service and reject every request waiting or just heard, each with
+        "the agent stopped"; how many results that said."""
+        said = int(self.ledger.end_service(STOPPED))
+        assert self.bus.requests is not None
+        arrived = [r for r in self.bus.requests.drain() if self.ledger.accept(r)]
+        said += len(self.intake) + len(arrived)
+        self.intake.reject_all(STOPPED)
+        for request in arrived:
+            self.ledger.reject(request, STOPPED)
+        return said
 
     def __enter__(self) -> GuideAgent:
         self.start()

@@ -87,6 +87,12 @@ class AgentConfig(BaseModel):
     navigation_peer: str = Field(
         SIM, min_length=1, description="Component whose token stands for navigation."
     )
+    stop_linger_s: NonNegativeFloat = Field(
+        3.0,
+        description="Wall s a stopping agent that has just answered requests (the agent "
+        "stopped) keeps its session, so a screen whose link was cut at that moment still "
+        "recovers those results from the publishers' caches, which end with the process.",
+    )
     guide_model: GuideModel | None = Field(None, description="None: the planner's default.")
     params: PlannerParams | None = Field(None, description="None: the planner's defaults.")
 

@@ -63,7 +63,7 @@ class Site:
     """The robot (agent and sim as peers, a recorder beside them) and a router that remote
     screens reach it through; the router can be killed and started again on its port."""
 
-    def __init__(self, *, desk: Desk, time_scale: float = TIME_SCALE) -> None:
+    def __init__(self, *, desk: Desk, time_scale: float = TIME_SCALE, **agent: Any) -> None:
         self.keys = Keys(f"wifi{uuid.uuid4().hex[:6]}")
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.agent_endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -91,7 +91,7 @@ class Site:
             session=self.agent_session,
             keys=self.keys,
             planner=desk.planner,
-            config=AgentConfig(time_scale=time_scale, tick_period_s=0.02),
+            config=AgentConfig(time_scale=time_scale, tick_period_s=0.02, **agent),
         )
         self.world.start()
         self.agent.start()
@@ -404,6 +404,56 @@ def test_ten_tasks_over_a_lossy_link_all_succeed(desk: Desk) -> None:
             _heard_once_each(s, dialogue, result.request_id)
         assert proxy.cuts >= 3, "the link was never cut: the test proves nothing"
     finally:
+        proxy.close()
+        s.close()
+
+
+@pytest.mark.parametrize("linger_s", [3.0, 0.0], ids=["kept", "control"])
+def test_a_screen_cut_off_as_the_agent_stops_still_hears_the_result_the_stop_said(
+    desk: Desk, linger_s: float
+) -> None:
+    """A task waits for the visitor's answer; the screen's link is cut and the agent stopped at
+    once, saying "the agent stopped". Kept up for ``stop_linger_s``, the agent's result cache
+    outlives the cut: the screen, back through the proxy, gets that one result. The control
+    (no linger) shows the cut did hide it: the result then never reaches the screen."""
+    s = Site(desk=desk, stop_linger_s=linger_s, answer_timeout_s=600.0)
+    proxy = LossyProxy(
+        upstream_port=int(s.router_endpoint.rsplit(":", 1)[1]), cut_every_s=(1e6, 1e6)
+    )
+    heard: list[TaskResult] = []
+    screen = s.client(proxy.endpoint)
+    sub = reliable_subscriber(
+        screen,
+        s.keys.task_result,
+        lambda sample: heard.append(TaskResult.model_validate_json(sample.payload.to_bytes())),
+    )
+    pub = reliable_publisher(screen, s.keys.dialogue_request)
+    stopper: threading.Thread | None = None
+    try:
+        request = GuidanceRequest(
+            request_id=f"cut-{uuid.uuid4().hex[:6]}", visitor_id="visitor", destination="hall"
+        )
+        pub.put(request.to_bytes())
+        assert wait_until(s.phase_reached("checking")), "the task never asked the visitor"
+        proxy.cut_now()
+        stopper = threading.Thread(target=s.agent.stop)
+        stopper.start()
+        assert wait_until(lambda: bool(s.results_for(request.request_id)), guard_s=10.0)
+        [said] = s.results_for(request.request_id)  # beside the agent: the stop said it
+        assert said["reason"] == "the agent stopped"
+        got = wait_until(lambda: bool(heard), guard_s=8.0 if linger_s else 6.0)
+        if linger_s:
+            assert got, "the screen never heard the stop's result"
+            assert [(r.request_id, r.reason) for r in heard] == [
+                (request.request_id, "the agent stopped")
+            ]
+        else:
+            assert not got, "the cut hid nothing: this test proves nothing"
+    finally:
+        if stopper is not None:
+            stopper.join(timeout=20.0)
+        sub.undeclare()
+        pub.undeclare()
         proxy.close()
         s.close()
 
