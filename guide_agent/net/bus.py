@@ -295,9 +295,15 @@ class Bus:
         except Exception as exc:
             log.debug("undeclare failed: %s", exc)
 
-    def close(self) -> None:
+    def withdraw(self) -> None:
+        """Withdraw the liveliness tokens, subscriptions' wake-ups, queryables and watchers,
+        keeping the publishers and their caches (a stopping agent's last seconds: peers see it
+        go while what it said can still be recovered). The inboxes stay until :meth:`close`."""
         for declared in reversed(list(self._declared)):
             self.undeclare(declared)
+
+    def close(self) -> None:
+        self.withdraw()
         for inbox in self._inboxes:
             inbox.close()
         self._inboxes.clear()

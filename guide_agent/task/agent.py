@@ -196,14 +196,19 @@ class GuideAgent:
         self._plan_executor.shutdown(wait=False, cancel_futures=True)
         if answered and self.config.stop_linger_s > 0:
             # the results just said live only in this process's publisher caches: a screen
-            # whose link is down right now recovers them when it is back, if we are still here
+            # whose link is down right now recovers them when it is back, if we are still here.
+            # Meanwhile the agent is gone for its peers and hears no request: one sent now
+            # stays in its sender's cache for the next agent, which serves it
+            self.bus.withdraw()
+            answered += self._answer_what_is_owed()  # heard before the withdrawal
+            assert self.bus.requests is not None
+            self.bus.requests.close()
             log.info(
                 "keeping the session %.1f s for the %d result(s) the stop said",
                 self.config.stop_linger_s,
                 answered,
             )
             time.sleep(self.config.stop_linger_s)
-            self._answer_what_is_owed()  # requests heard meanwhile: answered, without waiting
         self.bus.close()
         self.ledger.close()
 
