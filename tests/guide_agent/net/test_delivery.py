@@ -37,7 +37,7 @@ from guide_agent.sim.node import World
 from guide_agent.task.agent import GuideAgent
 from guide_agent.task.config import AgentConfig
 from guide_agent.task.ledger import RESTARTED
-from guide_msgs.keys import Keys
+from guide_msgs.keys import AGENT, Keys
 from guide_msgs.messages import GuidanceRequest, TaskResult
 from svp.models import Point2
 from tests.behaviours.scenes import VISITOR_XY
@@ -447,6 +447,12 @@ def test_a_screen_cut_off_as_the_agent_stops_still_hears_the_result_the_stop_sai
             assert [(r.request_id, r.reason) for r in heard] == [
                 (request.request_id, "the agent stopped")
             ]
+            # while it lingers the agent is gone for its peers: its token is withdrawn
+            assert stopper.is_alive(), "the linger ended before the screen was checked"
+            beside = s._sessions[1]  # the recorder's, on the robot, connected all along
+            alive = beside.liveliness().get(s.keys.alive(AGENT), timeout=1.0)
+            tokens = [t for t in alive if t.ok is not None]
+            assert stopper.is_alive() and not tokens, "the lingering agent still held its token"
         else:
             assert not got, "the cut hid nothing: this test proves nothing"
     finally:
